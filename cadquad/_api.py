@@ -9,7 +9,7 @@ import numpy as np
 
 from ._errors import CadquadError, MeshingError, TooManyElementsError
 from ._face import FaceOptions, mesh_face_loops
-from ._features import thin_feature_cap
+from ._features import ThinFeatureCap, point_caps, thin_feature_cap
 from ._geometry import discretize_domain, parse_geometry
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeLike, as_size_function
@@ -164,7 +164,7 @@ def mesh(
         Planar input: cap the size by the local width so that features
         thinner than ``h`` still get one element across (see ``_features``).
     **options
-        Face options: ``makeup``, ``smooth``, ``smooth_iterations``,
+        Face options: ``makeup``, ``lookahead``, ``smooth``, ``smooth_iterations``,
         ``size_weight``, ``min_jacobian``, ``weights``, ``closure_weights``,
         ``min_line_angle``, ``flat_angle_guard``, ``max_loops``.
 
@@ -210,36 +210,52 @@ class _ScaledSize:
         return np.minimum(self.base(xy), self.cap) * self.factor
 
 
-def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features):
+def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
     """Discretize and mesh one polygon; on failure retry with smaller sizes.
 
-    Planar input owns its boundary, so when a face cannot be made valid
-    (a size far larger than the domain, sharp slivers) cadquad retries with
-    the size capped at a quarter of the bounding-box diagonal and then halved,
-    up to four times, and returns the first valid mesh: the coarsest valid
-    mesh it finds. The retries are logged.
+    Planar input owns its boundary, so a face that cannot be made valid is
+    retried, first *locally*: the size is capped at half its value around the
+    nodes of the elements that stayed invalid, growing away from them at the
+    thin-feature rate (so within about ``h`` of them), up to
+    ``_LOCAL_ROUNDS`` times. A bad bend of a channel is then refined at the
+    bend and nowhere else. Only if that fails is the whole face refined: the
+    size capped at a quarter of the bounding-box diagonal (a size far larger
+    than the domain) and then halved, up to three times. The first valid mesh
+    is returned; the retries are logged.
     """
     x0, y0, x1, y1 = poly.bounds
     cap = 0.25 * float(np.hypot(x1 - x0, y1 - y0))
-    attempts = [(np.inf, 1.0), (cap, 1.0), (cap, 0.5), (cap, 0.25), (cap, 0.125)]
     first = None
-    for k, (c, f) in enumerate(attempts):
+    for k, (c, f) in enumerate([(np.inf, 1.0), (cap, 1.0), (cap, 0.5), (cap, 0.25), (cap, 0.125)]):
         psf = sf if k == 0 else _ScaledSize(sf, c, f)
         if thin_features:
             ring = np.asarray(poly.exterior.coords)
             h_max = psf.constant if psf.constant is not None else float(psf(ring).max())
             psf = thin_feature_cap(poly, psf, h_max)
-        try:
-            dom = discretize_domain(poly, psf, feature_angle)
-            P, Q, h = mesh_face_loops(dom.loops, psf, options=fopt)
-        except MeshingError as exc:
-            first = first or exc
-            log.info("retrying a polygon with smaller sizes after: %s", exc)
-            continue
-        if k:
-            log.warning("meshed with sizes reduced (cap %.3g, factor %g) after: %s", c, f, first)
-        return dom, P, Q, h
+        base, spots, caps = psf, [], []
+        for r in range(1 + (_LOCAL_ROUNDS if k == 0 else 0)):
+            try:
+                dom = discretize_domain(poly, psf, feature_angle, part)
+                P, Q, h = mesh_face_loops(dom.loops, psf, options=fopt)
+            except MeshingError as exc:
+                first = first or exc
+                log.info("retrying a polygon with smaller sizes after: %s", exc)
+                if exc.where is None or not len(exc.where):
+                    break
+                spots.append(exc.where)
+                caps.append(0.5 * psf(exc.where))
+                local = np.concatenate(caps)
+                psf = ThinFeatureCap(base, point_caps(np.concatenate(spots), local, local.max()))
+                continue
+            if k or r:
+                how = f"locally, {r} rounds" if not k else f"cap {c:.3g}, factor {f:g}"
+                log.warning("meshed with sizes reduced (%s) after: %s", how, first)
+            return dom, P, Q, h
     raise first
+
+
+#: rounds of local refinement around invalid elements before the face is refined
+_LOCAL_ROUNDS = 4
 
 
 def _mesh_polygons(polygons, sf, feature_angle, fopt, errors, thin_features=True) -> QuadMesh:
@@ -248,7 +264,7 @@ def _mesh_polygons(polygons, sf, feature_angle, fopt, errors, thin_features=True
     offset = 0
     for part, poly in enumerate(polygons):
         try:
-            dom, P, Q, h = _mesh_polygon(poly, sf, feature_angle, fopt, thin_features)
+            dom, P, Q, h = _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part)
         except CadquadError as exc:
             if errors == "raise" or len(polygons) == 1:
                 msg = f"polygon {part}: {exc}" if len(polygons) > 1 else str(exc)

@@ -36,7 +36,15 @@ class TooManyElementsError(CadquadError, ValueError):
 
 
 class MeshingError(CadquadError, RuntimeError):
-    """A meshing stage could not produce a valid all-quad mesh."""
+    """A meshing stage could not produce a valid all-quad mesh.
+
+    ``where`` holds, when known, the (K, 2) plane coordinates of the nodes of
+    the elements that could not be made valid, so a caller can refine there.
+    """
+
+    def __init__(self, *args, where=None):
+        super().__init__(*args)
+        self.where = where
 
 
 class DependencyError(CadquadError, ImportError):

@@ -33,7 +33,10 @@ class FaceOptions:
     split : SplitOptions
         Weights and guards of the recursive splitter.
     makeup : bool
-        Apply node and element elimination (§4.2).
+        Apply node and element elimination (§4.2), with valence edge swaps.
+    lookahead : bool
+        Also apply the two-move clean-up of ``_lookahead`` (beyond the
+        paper: fewer irregular nodes, at some cost in symmetry and time).
     smooth : bool
         Apply the size-preserving smoothing (§4.3).
     smooth_iterations : int
@@ -58,6 +61,7 @@ class FaceOptions:
 
     split: SplitOptions = field(default_factory=SplitOptions)
     makeup: bool = True
+    lookahead: bool = True
     smooth: bool = True
     smooth_iterations: int = 12
     size_weight: float = 0.5
@@ -210,7 +214,9 @@ def _pipeline(loops, nb, size, opt, compiled):
         h = np.concatenate([h, h[[t[0] for t in tips]]])
         fixed = np.concatenate([fixed, np.zeros(len(tips), dtype=bool)])
     if opt.makeup:
-        P, quads, h, fixed = make_up(P, quads, h, fixed, guard=opt.split.flat_angle_guard)
+        P, quads, h, fixed = make_up(
+            P, quads, h, fixed, guard=opt.split.flat_angle_guard, lookahead=opt.lookahead
+        )
     if opt.smooth:
         P = smooth_points(
             P,
@@ -246,8 +252,10 @@ def _pipeline(loops, nb, size, opt, compiled):
         q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
         where = tuple(round(float(v), 6) for v in P[quads[q, c]])
         hint = "" if opt.smooth else " (smooth=False: the raw split is not repaired)"
+        bad_nodes = np.unique(quads[(sj <= opt.min_jacobian).any(1)])
         raise MeshingError(
             f"could not make every quad valid: corner at {where} has scaled Jacobian "
-            f"{sj[q, c]:.3g}{hint}"
+            f"{sj[q, c]:.3g}{hint}",
+            where=P[bad_nodes],
         )
     return P, quads, h

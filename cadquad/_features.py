@@ -14,6 +14,17 @@ narrower than ``t``. The cap grows linearly away from each thin set, so the
 size field stays continuous and graded::
 
     h_eff(x) = min(h(x), min_t ( t / sqrt(2) + rate * dist(x, T_t) ))
+
+Openings stop at 1/32 of the size, and they miss the narrowest *gaps*: a
+hole whose vertex comes within h/50 of the outer edge leaves a pinch that no
+disc resolves. Gaps between rings are measured exactly instead: the closest
+approach of two polylines is always at a vertex of one of them, so the
+distance from every vertex of each ring to every other ring finds every
+pinch. A vertex ``v`` closer than ``h(v)`` to another ring caps the size at
+that gap ``d`` (one square element across it) and grows at the same rate;
+the caps are pooled on the same geometric levels ``h_max 2^(-k/2)``, each
+point on the largest level not above its gap, so that evaluating the cap
+costs one distance query per level.
 """
 
 from __future__ import annotations
@@ -21,7 +32,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-__all__ = ["ThinFeatureCap", "thin_feature_cap"]
+__all__ = ["ThinFeatureCap", "point_caps", "thin_feature_cap"]
 
 _LEVELS = 11  # t = h_max * 2**(-k/2), k = 0..10: down to h_max / 32
 _RATE = 0.5  # growth of the cap away from a thin feature, per unit length
@@ -32,23 +43,41 @@ class ThinFeatureCap:
 
     def __init__(self, base, thin_sets, rate=_RATE):
         self.base = base
-        self.thin_sets = thin_sets  # list of (cap value, geometry of the thin set)
+        # (cap value, geometry of the thin set, its bounds), smallest cap first
+        self.thin_sets = sorted(
+            ((c, g, np.asarray(g.bounds)) for c, g in thin_sets), key=lambda s: s[0]
+        )
         self.rate = rate
         self.constant = None
 
     def __call__(self, xy):
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
-        h = self.base(xy)
-        pts = shapely.points(xy)
-        for cap, thin in self.thin_sets:
-            h = np.minimum(h, cap + self.rate * shapely.distance(pts, thin))
+        h = np.array(self.base(xy), dtype=np.float64)
+        for cap, thin, (x0, y0, x1, y1) in self.thin_sets:
+            # a point farther from the set than (h - cap) / rate keeps its h, and
+            # the distance to the set's box is a cheap lower bound of that distance
+            dx = np.maximum(np.maximum(x0 - xy[:, 0], xy[:, 0] - x1), 0.0)
+            dy = np.maximum(np.maximum(y0 - xy[:, 1], xy[:, 1] - y1), 0.0)
+            sel = np.flatnonzero(self.rate * np.hypot(dx, dy) < h - cap)
+            if len(sel):
+                h[sel] = np.minimum(h[sel], cap + self.rate * _distance(xy[sel], thin))
         return h
+
+
+def _distance(xy, geom):
+    """Distances from points to ``geom``; a point cloud through its R-tree (GEOS scans it)."""
+    pts = shapely.points(xy)
+    if isinstance(geom, shapely.STRtree):
+        _, d = geom.query_nearest(pts, return_distance=True, all_matches=False)
+        return d
+    return shapely.distance(pts, geom)
 
 
 def thin_feature_cap(poly, size, h_max: float, rate: float = _RATE):
     """``size`` capped by the local width of ``poly``, or ``size`` itself if nothing is thin."""
     thin_sets = []
     area = poly.area
+    tips = _sharp_tips(poly, size)
     for k in range(_LEVELS):
         t = h_max * 2.0 ** (-k / 2.0)
         with np.errstate(all="ignore"):  # GEOS on slivers that vanish under the buffer
@@ -57,10 +86,101 @@ def thin_feature_cap(poly, size, h_max: float, rate: float = _RATE):
             thin = poly.difference(region)
         if thin.is_empty or thin.area <= 1e-9 * area:
             break  # every point is at least t wide: smaller t change nothing
+        near = [shapely.Point(v).buffer(r * t, quad_segs=4) for v, r, hv in tips if t < hv / 4]
+        if near:
+            thin = thin.difference(shapely.union_all(near))
+            if thin.is_empty:
+                continue
         # a simpler outline is as good a distance target and much cheaper to query
         thin = shapely.simplify(thin, 0.05 * t)
         shapely.prepare(thin)
         thin_sets.append((t / np.sqrt(2.0), thin))
+    thin_sets += _gap_sets(poly, size, h_max)
     if not thin_sets:
         return size
     return ThinFeatureCap(size, thin_sets, rate)
+
+
+#: sharper convex corners are slivers: graded by width all the way (see _sharp_tips)
+_WEDGE_MIN = float(np.deg2rad(12.0))
+
+
+def _sharp_tips(poly, size) -> list:
+    """(vertex, reach per unit width, h) of the convex corners sharper than 60°.
+
+    A wedge of angle θ is narrower than ``t`` within ``t / (2 tan(θ/2))`` of
+    its tip at every ``t``: it is thin at all scales, and capping by width
+    would grade the size down towards zero into the tip, a cascade of ever
+    smaller, worse elements where one kite would do. So near a sharp tip the
+    widths below a quarter of the local size are not counted: the tip gets
+    elements of about ``h / 4`` and no smaller.
+
+    Only corners of ``_WEDGE_MIN`` (12°) and more: a sharper wedge, a sliver,
+    can be long, and one row of elements graded down its width is then the
+    only way to keep one element across it (the face mesher ends that row
+    with a kite quad at the tip, ``FaceOptions.tip_angle``).
+    """
+    out = []
+    for k, ring in enumerate([poly.exterior, *poly.interiors]):
+        X = np.asarray(ring.coords)[:-1, :2]
+        ccw = ring.is_ccw
+        a, b = np.roll(X, 1, axis=0) - X, np.roll(X, -1, axis=0) - X
+        cross = b[:, 0] * a[:, 1] - b[:, 1] * a[:, 0]
+        # the domain is on the left of an exterior (CCW) ring and of a hole given CW
+        convex = (cross > 0) if (k == 0) == ccw else (cross < 0)
+        cosang = (a * b).sum(1) / np.maximum(np.hypot(*a.T) * np.hypot(*b.T), 1e-300)
+        theta = np.arccos(np.clip(cosang, -1.0, 1.0))
+        sel = np.flatnonzero(convex & (theta < np.pi / 3) & (theta >= _WEDGE_MIN))
+        if len(sel):
+            hv = size(X[sel])
+            for j, v, h in zip(sel, X[sel], hv):
+                out.append((v, 1.0 / (2.0 * np.tan(0.5 * theta[j])) + 1.0, float(h)))
+    return out
+
+
+#: finest gap level: gaps below h_max * 2**(-_GAP_LEVELS / 2) use that level
+_GAP_LEVELS = 60
+
+
+def _gap_sets(poly, size, h_max: float) -> list:
+    """(cap, MultiPoint) levels for vertices closer to another ring than the size."""
+    rings = [poly.exterior, *poly.interiors]
+    if len(rings) < 2:
+        return []
+    pts, gaps = [], []
+    for i, ri in enumerate(rings):
+        V = np.asarray(ri.coords)[:-1, :2]
+        others = shapely.MultiLineString([r for j, r in enumerate(rings) if j != i])
+        d = shapely.distance(shapely.points(V), others)
+        near = d < size(V)
+        pts.append(V[near])
+        gaps.append(d[near])
+    return point_caps(np.concatenate(pts), np.concatenate(gaps), h_max)
+
+
+def point_caps(points: np.ndarray, caps: np.ndarray, h_max: float) -> list:
+    """Pool point caps on the levels ``h_max 2^(-k/2)``: a list of (cap, MultiPoint).
+
+    Level ``k`` holds the points whose cap lies in ``[t_k, t_{k-1})`` and
+    caps them at ``t_k``, never above the asked value.
+    """
+    if not len(points):
+        return []
+    k = np.ceil(-2.0 * np.log2(np.maximum(caps, 1e-300) / h_max))
+    k = np.clip(k, 0, _GAP_LEVELS).astype(np.int64)
+    out = []
+    for lev in np.unique(k):
+        out.append((h_max * 2.0 ** (-lev / 2.0), _PointSet(points[k == lev])))
+    return out
+
+
+class _PointSet(shapely.STRtree):
+    """Points as a thin set: an R-tree for distances, with ``bounds`` like a geometry."""
+
+    def __init__(self, xy):
+        super().__init__(shapely.points(xy))
+        self.bounds = (*xy.min(0), *xy.max(0))
+        self._xy = xy
+
+    def __reduce__(self):  # STRtree does not pickle; worker processes rebuild it
+        return (_PointSet, (self._xy,))

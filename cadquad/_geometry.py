@@ -28,6 +28,7 @@ from ._boundary import (
     segment_counts,
 )
 from ._errors import GeometryError
+from ._geom2d import signed_area
 
 __all__ = ["parse_geometry", "Curve", "DiscretizedDomain", "discretize_domain"]
 
@@ -275,7 +276,9 @@ def _curves_of_ring(X: np.ndarray, ring: int, feature_angle: float) -> list[Curv
     return curves
 
 
-def discretize_domain(poly: Polygon, size, feature_angle: float) -> DiscretizedDomain:
+def discretize_domain(
+    poly: Polygon, size, feature_angle: float, part: int = 0
+) -> DiscretizedDomain:
     """Boundary nodes of ``poly`` against ``size`` (see the module docstring)."""
     rings = [np.asarray(poly.exterior.coords)[:-1]] + [
         np.asarray(r.coords)[:-1] for r in poly.interiors
@@ -309,9 +312,38 @@ def discretize_domain(poly: Polygon, size, feature_angle: float) -> DiscretizedD
         if n[sel].sum() <= 3:
             minimum = np.where(sel, n, minimum)
     n = fix_parity(n, nstar, minimum)
+    # Coarse chords can cut corners off a curve: a thin triangular hole whose
+    # bent side collapses onto its straight side (zero area), or a hole near
+    # the outer edge whose chords cross it. The discretized polygon is the
+    # domain the mesher sees, so it must be valid; where it is not, the curve
+    # that strays furthest from its true shape gets more sides.
+    for _ in range(_MAX_REFINE):
+        loops, curve_nodes, corner_nodes = _place_nodes(curves, n, ring_ids, len(rings))
+        if _loops_valid(loops):
+            break
+        dev = np.array([_chord_deviation(c, curve_nodes[i], loops) for i, c in enumerate(curves)])
+        j = int(np.argmax(dev))
+        n[j] += max(1, n[j] // 2)
+        n = fix_parity(n, nstar, minimum=n)
+    else:
+        raise GeometryError(
+            f"polygon {part}: the boundary cannot be discretized into a valid polygon "
+            f"after {_MAX_REFINE} refinements (rings closer than the size can resolve)"
+        )
+    closed_rings = {curves[i].ring for i in np.flatnonzero(closed)}
+    corner_nodes = [c for c, cv in zip(corner_nodes, curves) if cv.ring not in closed_rings]
+    return DiscretizedDomain(loops, curve_nodes, corner_nodes)
+
+
+#: refinements of a discretized boundary that is not a valid polygon
+_MAX_REFINE = 40
+
+
+def _place_nodes(curves, n, ring_ids, n_rings):
+    """Loops, per-curve node ids and corner nodes for segment counts ``n``."""
     loops, curve_nodes, corner_nodes = [], [], []
     offset = 0
-    for k in range(len(rings)):
+    for k in range(n_rings):
         pts_ring = []
         for ci in np.flatnonzero(ring_ids == k):
             c = curves[ci]
@@ -331,6 +363,21 @@ def discretize_domain(poly: Polygon, size, feature_angle: float) -> DiscretizedD
             curve_nodes[idx] = np.where(ids >= offset + total, ids - total, ids)
         loops.append(loop)
         offset += total
-    closed_rings = {curves[i].ring for i in np.flatnonzero(closed)}
-    corner_nodes = [c for c, cv in zip(corner_nodes, curves) if cv.ring not in closed_rings]
-    return DiscretizedDomain(loops, curve_nodes, corner_nodes)
+    return loops, curve_nodes, corner_nodes
+
+
+def _loops_valid(loops) -> bool:
+    """Whether the discretized loops bound a valid, correctly oriented polygon."""
+    areas = [signed_area(lp) for lp in loops]
+    if areas[0] <= 0 or any(a >= 0 for a in areas[1:]):
+        return False
+    return bool(Polygon(loops[0], loops[1:]).is_valid)
+
+
+def _chord_deviation(curve, ids, loops) -> float:
+    """Largest distance from the curve's true vertices to its chain of nodes."""
+    allpts = np.concatenate(loops)
+    chain = shapely.LineString(allpts[ids]) if len(ids) > 1 else None
+    if chain is None:
+        return 0.0
+    return float(shapely.distance(shapely.points(curve.points), chain).max())

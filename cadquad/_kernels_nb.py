@@ -5,6 +5,8 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._smooth import _PROBE_RETRIES as PROBE_RETRIES
+
 TWO_PI = 2.0 * np.pi
 HALF_PI = np.pi / 2
 SIXTH_PI = np.pi / 6
@@ -403,11 +405,18 @@ def sweep_color(P, quads, hq2, h, nodes, ptr, inc, w, delta, active, wake, tol):
         y0 = P[v, 1]
         st = 1e-3 * h[v]
         f0 = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0, w, delta)
-        fxp = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0, w, delta)
-        fxm = _node_energy(P, quads, hq2, ptr, inc, v, x0 - st, y0, w, delta)
-        fyp = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 + st, w, delta)
-        fym = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 - st, w, delta)
-        fxy = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0 + st, w, delta)
+        for attempt in range(PROBE_RETRIES + 1):
+            if attempt > 0:
+                st = st / 16.0
+            fxp = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0, w, delta)
+            fxm = _node_energy(P, quads, hq2, ptr, inc, v, x0 - st, y0, w, delta)
+            fyp = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 + st, w, delta)
+            fym = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 - st, w, delta)
+            fxy = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0 + st, w, delta)
+            finite = np.isfinite(fxp) and np.isfinite(fxm) and np.isfinite(fyp)
+            finite = finite and np.isfinite(fym) and np.isfinite(fxy)
+            if finite or not np.isfinite(f0):
+                break
         gx = (fxp - fxm) / (2 * st)
         gy = (fyp - fym) / (2 * st)
         hxx = (fxp - 2 * f0 + fxm) / st**2

@@ -109,7 +109,16 @@ def _eliminate_elements(P, quads, fixed, n) -> tuple[np.ndarray, np.ndarray, boo
     return P, Q[ok], True
 
 
-def make_up(P, quads, h, fixed, max_passes: int = 20, swaps: bool = True, guard: float = _GUARD):
+def make_up(
+    P,
+    quads,
+    h,
+    fixed,
+    max_passes: int = 20,
+    swaps: bool = True,
+    guard: float = _GUARD,
+    lookahead: bool = True,
+):
     """Apply node and element elimination until nothing changes.
 
     A quad left by node elimination with a flat or reflex corner at a fixed
@@ -122,20 +131,28 @@ def make_up(P, quads, h, fixed, max_passes: int = 20, swaps: bool = True, guard:
     P = np.asarray(P, dtype=np.float64)
     quads = np.asarray(quads, dtype=np.int64)
     h = np.asarray(h, dtype=np.float64)
-    for _ in range(max_passes):
-        n = len(P)
-        quads, c1 = _eliminate_nodes(P, quads, fixed, n)
-        P, quads, c2 = _eliminate_elements(P, quads, fixed, n)
-        if not (c1 or c2):
-            break
-    if swaps:
-        from ._swap import swap_edges
+    from ._lookahead import lookahead_cleanup
+    from ._swap import swap_edges
 
-        quads = swap_edges(P, quads, fixed, guard=guard)
-        for _ in range(max_passes):  # a swap can leave a node of two quads
-            quads, c1 = _eliminate_nodes(P, quads, fixed, len(P))
-            if not c1:
+    # swaps can bring two valence-3 nodes opposite in a quad, which element
+    # elimination then collapses, so the three operations alternate
+    for _ in range(max_passes):
+        changed = False
+        for _ in range(max_passes):
+            n = len(P)
+            quads, c1 = _eliminate_nodes(P, quads, fixed, n)
+            P, quads, c2 = _eliminate_elements(P, quads, fixed, n)
+            if not (c1 or c2):
                 break
+            changed = True
+        if not swaps:
+            break
+        before = quads
+        quads = swap_edges(P, quads, fixed, guard=guard)
+        if lookahead:
+            P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
+        if not changed and np.array_equal(before, quads):
+            break
     bad = np.flatnonzero(_bad_fixed_corners(P, quads, fixed, guard))
     if len(bad):
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)

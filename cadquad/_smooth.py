@@ -191,6 +191,23 @@ def smooth_points(
     return P
 
 
+#: retries of the finite-difference probes with a 16 times smaller step
+_PROBE_RETRIES = 4
+
+
+def _probes(energy, x0, step):
+    """Energies at the five finite-difference probes around ``x0``."""
+    ex = np.column_stack([step, np.zeros(len(step))])
+    ey = np.column_stack([np.zeros(len(step)), step])
+    return (
+        energy(x0 + ex),
+        energy(x0 - ex),
+        energy(x0 + ey),
+        energy(x0 - ey),
+        energy(x0 + ex + ey),
+    )
+
+
 def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -> float:
     sel = active[cs.nodes]
     nodes = cs.nodes[sel]
@@ -214,18 +231,31 @@ def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -
 
     x0 = P[nodes].copy()
     step = 1e-3 * h[nodes]
-    ex = np.column_stack([step, np.zeros(k)])
-    ey = np.column_stack([np.zeros(k), step])
     f0 = energy(x0)
-    fxp, fxm = energy(x0 + ex), energy(x0 - ex)
-    fyp, fym = energy(x0 + ey), energy(x0 - ey)
-    fxy = energy(x0 + ex + ey)
-    gx = (fxp - fxm) / (2 * step)
-    gy = (fyp - fym) / (2 * step)
-    hxx = (fxp - 2 * f0 + fxm) / step**2
-    hyy = (fyp - 2 * f0 + fym) / step**2
-    hxy = (fxy - fxp - fyp + f0) / step**2
-    det = hxx * hyy - hxy * hxy
+    # A node closer to the barrier than the probe step would see infinite
+    # energy on one side and never move (a valence-3 node left at a flat
+    # angle stayed there): its probes are retaken with the step divided by
+    # 16, up to _PROBE_RETRIES times.
+    fxp, fxm, fyp, fym, fxy = _probes(energy, x0, step)
+    for _ in range(_PROBE_RETRIES):
+        finite = np.isfinite(fxp) & np.isfinite(fxm) & np.isfinite(fyp) & np.isfinite(fym)
+        far = np.isfinite(f0) & ~(finite & np.isfinite(fxy))
+        if not far.any():
+            break
+        step = np.where(far, step / 16.0, step)
+        again = _probes(energy, x0, step)
+        fxp, fxm, fyp, fym, fxy = (
+            np.where(far, b, a) for a, b in zip((fxp, fxm, fyp, fym, fxy), again)
+        )
+    # what is still infinite has NaN differences: the Newton test below
+    # rejects them and the step is zeroed
+    with np.errstate(invalid="ignore", over="ignore"):
+        gx = (fxp - fxm) / (2 * step)
+        gy = (fyp - fym) / (2 * step)
+        hxx = (fxp - 2 * f0 + fxm) / step**2
+        hyy = (fyp - 2 * f0 + fym) / step**2
+        hxy = (fxy - fxp - fyp + f0) / step**2
+        det = hxx * hyy - hxy * hxy
     newton_ok = np.isfinite(det) & (det > 0) & (hxx > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dx = np.where(newton_ok, -(hyy * gx - hxy * gy) / det, 0.0)
@@ -239,7 +269,8 @@ def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -
         dx = np.where(fallback, -gx * sc, dx)
         dy = np.where(fallback, -gy * sc, dy)
     # never jump more than one element size in one step
-    dn = np.hypot(dx, dy)
+    with np.errstate(invalid="ignore"):
+        dn = np.hypot(dx, dy)
     cap = np.where(dn > 0.5 * h[nodes], 0.5 * h[nodes] / np.where(dn > 0, dn, 1), 1.0)
     d = np.column_stack([dx * cap, dy * cap])
     d[~np.isfinite(d).all(1)] = 0.0

@@ -52,3 +52,36 @@ def test_smooth_kernel_matches_reference(name):
     a = smooth_points(P, Q, fixed, h, size=sf, compiled=False)
     b = smooth_points(P, Q, fixed, h, size=sf, compiled=True)
     np.testing.assert_array_equal(a, b)
+
+
+def _grid_with_a_node_at_the_barrier():
+    """A 4x4 grid of unit quads whose centre node sits 1e-6 from a flat corner.
+
+    The centre node 12 is put just off the diagonal 7-11 of its lower-left
+    quad [6, 7, 12, 11], whose corner at 12 is then a hair below 180°.
+    """
+    xs = np.arange(5.0)
+    P = np.array([(x, y) for y in xs for x in xs])
+    Q = np.array([[j * 5 + i, j * 5 + i + 1, (j + 1) * 5 + i + 1, (j + 1) * 5 + i]
+                  for j in range(4) for i in range(4)])  # fmt: skip
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[[k for k in range(25) if k % 5 in (0, 4) or k // 5 in (0, 4)]] = True
+    P[12] = [1.5 + 1e-6, 1.5 + 1e-6]
+    return P, Q, fixed
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_smoothing_moves_a_node_closer_to_the_barrier_than_its_probe_step(compiled):
+    P, Q, fixed = _grid_with_a_node_at_the_barrier()
+    h = np.ones(len(P))
+    out = smooth_points(P, Q, fixed, h, size=as_size_function(1.0), compiled=compiled)
+    assert np.hypot(*(out[12] - [2.0, 2.0])) < 0.1  # it went back to the centre
+
+
+def test_probe_retries_match_between_kernel_and_reference():
+    P, Q, fixed = _grid_with_a_node_at_the_barrier()
+    h = np.ones(len(P))
+    sf = as_size_function(1.0)
+    a = smooth_points(P, Q, fixed, h, size=sf, compiled=False)
+    b = smooth_points(P, Q, fixed, h, size=sf, compiled=True)
+    np.testing.assert_array_equal(a, b)

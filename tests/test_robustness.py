@@ -287,6 +287,77 @@ def test_square_holes_closer_than_h_in_a_row():
     check_mesh(cadquad.mesh(geometry, h), geometry)
 
 
+def test_triangular_hole_near_the_outer_edge_refines_only_the_gap():
+    """A hole vertex h/60 from the outer edge (long-run failure, 'box with 1 holes').
+
+    Openings do not resolve such a pinch; the gap cap does, and only near it.
+    """
+    h = 0.14
+    hole = [(0.2243, 0.2956), (0.2125, 0.0459), (0.0022, 0.1809)]
+    geometry = Polygon([(0, 0), (1, 0), (1, 1), (0, 1)], [hole])
+    m = cadquad.mesh(geometry, h)
+    stats = check_mesh(m, geometry)
+    assert stats["n_quads"] < 4 * geometry.area / h**2 + 150  # graded, not a refined face
+    bnd = np.asarray(m.points)[m.boundary, :2]
+    near = np.isclose(bnd[:, 0], 0.0) & (np.abs(bnd[:, 1] - 0.1809) < 0.02)
+    assert near.sum() >= 3  # the outer edge is refined opposite the vertex
+
+
+def test_thin_triangular_hole_keeps_its_area():
+    """A sliver hole whose bent side, at one segment, would fall onto its straight side.
+
+    The discretized hole had zero area (GeometryError on valid input); the
+    bent side now gets the segments that keep the boundary a valid polygon.
+    """
+    hole = [(0.77269, 0.66946), (0.79438, 0.69469), (0.75874, 0.63850)]
+    geometry = Polygon([(0, 0), (2, 0), (2, 2), (0, 2)], [hole])
+    check_mesh(cadquad.mesh(geometry, 0.08), geometry)
+
+
+#: a mitred zigzag channel 0.052 wide from the long run ('flat/mitre', h = 1.06 widths)
+_ZIGZAG = Polygon(
+    [(0.24837, 0.93258), (0.01361, 0.01390), (0.06311, 0.00125), (0.25922, 0.76865),
+     (0.61940, -0.12715), (0.65744, -0.11369), (0.38092, 0.78693), (0.33208, 0.77193),
+     (0.39383, 0.57082)]
+)  # fmt: skip
+
+
+def test_failing_bends_are_refined_locally(caplog):
+    """The bends fail at the requested size; the retry refines around them only.
+
+    The retry halves the size around the invalid elements: the mesh stays
+    near the asked element count (the whole-face retry gave 2.5x).
+    """
+    h = 0.0542
+    with caplog.at_level("WARNING", logger="cadquad"):
+        m = cadquad.mesh(_ZIGZAG, h)
+    stats = check_mesh(m, _ZIGZAG)
+    retried = [r.getMessage() for r in caplog.records if "sizes reduced" in r.getMessage()]
+    assert retried and all("locally" in msg for msg in retried), retried
+    no_cap = cadquad.mesh(_ZIGZAG, h / 4)  # what refining the whole face costs
+    assert stats["n_quads"] < 0.5 * no_cap.n_quads, (stats["n_quads"], no_cap.n_quads)
+
+
+@pytest.mark.parametrize("degrees", [15.0, 25.0, 40.0])
+def test_sharp_tip_gets_a_kite_not_a_cascade(degrees):
+    """A convex corner of a few degrees: the worst element is the tip's, near sin(θ).
+
+    Capping by width graded the size towards zero into the tip (SJ 0.002 in
+    the long run's star family); near a sharp tip widths below h/4 no longer
+    count.
+    """
+    half = 0.5 * np.deg2rad(degrees)
+    L, w = 0.8, 0.8 * np.tan(half)
+    geometry = Polygon([(0, -0.5), (1, -0.5), (1, -w), (1 + L, 0), (1, w), (1, 0.5), (0, 0.5)])
+    h = 0.05
+    m = cadquad.mesh(geometry, h)
+    stats = check_mesh(m, geometry)
+    assert stats["sj_min"] >= 0.5 * stats["sj_bound"], stats
+    centres = np.asarray(m.points)[:, :2][m.quads].mean(1)
+    at_tip = np.hypot(*(centres - [1 + L, 0.0]).T) < h / 4
+    assert at_tip.sum() <= 2, at_tip.sum()  # the kite (9-21 quads before)
+
+
 # -- no hangs, no recursion blow-ups ------------------------------------------------------
 
 

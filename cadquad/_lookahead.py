@@ -1,0 +1,299 @@
+"""Two-move topological clean-up: swaps and collapses with one move of look-ahead.
+
+Beyond the paper's make-up (§4.2). Greedy edge swaps (``_swap``) stop at a
+local minimum of the valence deviation: a valence-3 node two steps from
+another valence-3 node, or a 3-5 pair facing a 5-3 pair, needs one move that
+gains nothing before one that gains. This pass tries, around every irregular
+free node, each first move (an edge swap of an interior edge of its quads,
+or the collapse of one of its quads along a diagonal of two free valence-3
+nodes) that costs at most ``_SLACK``, and keeps it only if a second move on
+the quads it changed brings the pair to a net gain. The cost is the same as
+the swaps': the sum over nodes of ``(valence - ideal)²``, the ideal being 4
+inside and ``round(θ / (π/2))`` at a boundary node of angle ``θ``.
+
+Geometry guards as in the swaps: no new quad with non-positive area or with a
+flat, reflex or cusp corner at a fixed node; a collapse puts the merged node
+at the midpoint and requires every quad around it to keep a positive area.
+Boundary nodes never move or merge. Each pass visits every irregular node
+once (see :func:`lookahead_cleanup` for the order); passes repeat while they
+gain, at most ``max_passes`` times.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._split import FLAT_ANGLE_GUARD as _GUARD
+from ._swap import ideal_valence
+
+__all__ = ["lookahead_cleanup"]
+
+#: largest cost a first move may add and still be tried
+_SLACK = 0
+
+
+class _Topo:
+    """Quads with node-to-quad incidence, editable in place."""
+
+    def __init__(self, P, quads, fixed, guard):
+        self.P = P
+        self.quads = [list(map(int, q)) for q in quads]
+        self.alive = [True] * len(self.quads)
+        self.fixed = fixed
+        self.guard = guard
+        self.inc = [set() for _ in range(len(P))]
+        for k, q in enumerate(self.quads):
+            for v in q:
+                self.inc[v].add(k)
+        ideal = ideal_valence(P, np.asarray(quads), fixed)
+        self.d = [len(self.inc[v]) - int(ideal[v]) for v in range(len(P))]
+        self.xy = P.tolist()
+        self.fix = fixed.tolist()
+        self.cos_guard = float(np.cos(guard))
+
+    def dev(self, v):
+        return self.d[v]
+
+    def _set(self, k, q):
+        for v in self.quads[k]:
+            self.inc[v].discard(k)
+            self.d[v] -= 1
+        self.quads[k] = q
+        for v in q:
+            self.inc[v].add(k)
+            self.d[v] += 1
+
+    def quad_ok(self, q):
+        """Positive area and no flat, reflex or cusp corner at a fixed node."""
+        X = [self.xy[v] for v in q]
+        area = 0.0
+        for i in range(4):
+            (x0, y0), (x1, y1) = X[i], X[(i + 1) % 4]
+            area += x0 * y1 - x1 * y0
+        if area <= 0:
+            return False
+        cg = self.cos_guard
+        for i in range(4):
+            if not self.fix[q[i]]:
+                continue
+            (xp, yp), (x0, y0), (xn, yn) = X[i - 1], X[i], X[(i + 1) % 4]
+            ax, ay, bx, by = xn - x0, yn - y0, xp - x0, yp - y0
+            cross = ax * by - ay * bx
+            dot = ax * bx + ay * by
+            norm = (ax * ax + ay * ay) ** 0.5 * (bx * bx + by * by) ** 0.5
+            if norm == 0:
+                return False
+            # reflex (cross <= 0 means angle >= pi), cusp (cos > cos guard),
+            # or flat (cos < -cos guard)
+            if cross <= 0 or dot > cg * norm or dot < -cg * norm:
+                return False
+        return True
+
+    # -- moves: each returns (cost change, apply, undo) or None ---------------
+    def swaps_of(self, k):
+        """Candidate swaps of the interior edges of quad ``k``."""
+        out = []
+        q = self.quads[k]
+        for i in range(4):
+            a, b = q[i], q[(i + 1) % 4]
+            other = (self.inc[a] & self.inc[b]) - {k}
+            if len(other) != 1:
+                continue
+            k2 = other.pop()
+            r1 = q[i:] + q[:i]  # a, b, c, d
+            r2 = self.quads[k2]
+            j = r2.index(b)
+            r2 = r2[j:] + r2[:j]  # b, a, e, f
+            if r2[1] != a:
+                continue
+            hexa = [b, r1[2], r1[3], a, r2[2], r2[3]]
+            if len(set(hexa)) < 6:
+                continue
+            for s in (1, 2):
+                u = hexa[s:] + hexa[:s]
+                qa, qb = [u[0], u[1], u[2], u[3]], [u[3], u[4], u[5], u[0]]
+                out.append((k, k2, qa, qb, (a, b), (hexa[s], hexa[s + 3])))
+        return out
+
+    def swap_gain(self, mv):
+        # distinct nodes (a hexagon's): a, b lose a quad, (x-1)² - x² = 1 - 2x;
+        # c, d gain one, (x+1)² - x² = 1 + 2x
+        _, _, _, _, (a, b), (c, d) = mv
+        D = self.d
+        return 4 - 2 * (D[a] + D[b]) + 2 * (D[c] + D[d])
+
+    def swap_ok(self, mv):
+        return self.quad_ok(mv[2]) and self.quad_ok(mv[3])
+
+    def apply_swap(self, mv):
+        k, k2, qa, qb, _, _ = mv
+        old = (self.quads[k], self.quads[k2])
+        self._set(k, qa)
+        self._set(k2, qb)
+
+        def undo():
+            self._set(k, old[0])
+            self._set(k2, old[1])
+
+        return [k, k2], undo
+
+    def collapses_of(self, k):
+        out = []
+        q = self.quads[k]
+        for i in (0, 1):
+            a, b, c, d = q[i:] + q[:i]
+            if self.fix[a] or self.fix[c] or len(self.inc[a]) != 3 or len(self.inc[c]) != 3:
+                continue
+            if len(self.inc[b]) < 4 or len(self.inc[d]) < 4 or len(self.inc[a] & self.inc[c]) > 1:
+                continue
+            out.append((k, a, b, c, d))
+        return out
+
+    def collapse_gain(self, mv):
+        _, a, b, c, d = mv
+        D = self.d
+        # a and c (deviation -1 each) become one node of 3 + 3 - 2 = 4 quads
+        return (D[b] - 1) ** 2 + (D[d] - 1) ** 2 - D[a] ** 2 - D[c] ** 2 - D[b] ** 2 - D[d] ** 2
+
+    def apply_collapse(self, mv):
+        k, a, b, c, d = mv
+        P = self.P
+        old_a, old_c = P[a].copy(), P[c].copy()
+        ring_c = list(self.inc[c] - {k})
+        old_q = {j: self.quads[j] for j in ring_c + [k]}
+        P[a] = 0.5 * (old_a + old_c)
+        self.xy[a] = P[a].tolist()
+        for j in ring_c:
+            self._set(j, [a if v == c else v for v in self.quads[j]])
+        self._set(k, [])
+        self.alive[k] = False
+
+        def undo():
+            self.alive[k] = True
+            for j, qj in old_q.items():
+                self._set(j, qj)
+            P[a], P[c] = old_a, old_c
+            self.xy[a] = old_a.tolist()
+
+        return list(self.inc[a]), undo
+
+    def around_ok(self, ks):
+        return all(self.quad_ok(self.quads[j]) for j in ks if self.alive[j])
+
+    def moves_of(self, ks):
+        for k in ks:
+            if not self.alive[k]:
+                continue
+            for mv in self.swaps_of(k):
+                yield "s", mv
+            for mv in self.collapses_of(k):
+                yield "c", mv
+
+    def gain(self, kind, mv):
+        return self.swap_gain(mv) if kind == "s" else self.collapse_gain(mv)
+
+    def apply(self, kind, mv):
+        """Apply a move if its quads are valid; return (touched quads, undo) or None."""
+        if kind == "s":
+            if not self.swap_ok(mv):
+                return None
+            return self.apply_swap(mv)
+        touched, undo = self.apply_collapse(mv)
+        if not self.around_ok(touched):
+            undo()
+            return None
+        return touched, undo
+
+
+def _best_at(t: _Topo, v: int):
+    """The best improving move or pair of moves around node ``v``, or None.
+
+    Returns ``(gain, moves, nodes)``; the moves are tried and undone, so the
+    mesh is left as it was. ``nodes`` are the nodes of every quad they touch.
+    """
+    best = None
+    for kind, mv in list(t.moves_of(list(t.inc[v]))):
+        g1 = t.gain(kind, mv)
+        if g1 > _SLACK or (best is not None and g1 >= best[0] and g1 < 0):
+            continue
+        before = _nodes_of(t, _quads_of(kind, mv, t))
+        done = t.apply(kind, mv)
+        if done is None:
+            continue
+        touched, undo = done
+        if g1 < 0:
+            found = (g1, [(kind, mv)], before | _nodes_of(t, touched))
+        else:
+            found = None
+            for kind2, mv2 in list(t.moves_of(touched)):
+                g2 = t.gain(kind2, mv2)
+                if g1 + g2 >= 0 or (found is not None and g1 + g2 >= found[0]):
+                    continue
+                before2 = _nodes_of(t, _quads_of(kind2, mv2, t))
+                done2 = t.apply(kind2, mv2)
+                if done2 is None:
+                    continue
+                found = (
+                    g1 + g2,
+                    [(kind, mv), (kind2, mv2)],
+                    before | before2 | _nodes_of(t, done2[0]),
+                )
+                done2[1]()
+        undo()
+        if found is not None and (best is None or found[0] < best[0]):
+            best = found
+    return best
+
+
+def _quads_of(kind, mv, t):
+    if kind == "s":
+        return [mv[0], mv[1]]
+    return list(t.inc[mv[1]] | t.inc[mv[3]])
+
+
+def _nodes_of(t, ks):
+    return {v for k in ks for v in t.quads[k]}
+
+
+def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD):
+    """Lower the valence deviation by single and paired moves; returns ``P, quads``.
+
+    Each pass finds the best sequence at every irregular free node on the
+    same mesh, then applies them best first, skipping any that shares a node
+    with one already applied. So symmetric configurations get symmetric
+    moves (the uniform rotated squares stay symmetric) and the result does
+    not depend on the node numbering beyond ties. ``P`` is copied (collapses
+    move nodes); nodes left unused are dropped by the caller.
+    """
+    P = np.array(P, dtype=np.float64, copy=True)
+    t = _Topo(P, quads, fixed, guard)
+    for _ in range(max_passes):
+        found = []
+        for v in range(len(P)):
+            if t.fix[v] or not t.inc[v] or t.d[v] == 0:
+                continue
+            b = _best_at(t, v)
+            if b is not None:
+                found.append((b[0], v, b[1], b[2]))
+        found.sort(key=lambda f: (f[0], f[1]))
+        used: set = set()
+        made = 0
+        for _, _, moves, nodes in found:
+            if nodes & used:
+                continue
+            undos = []
+            for kind, mv in moves:
+                done = t.apply(kind, mv)
+                if done is None:
+                    break
+                undos.append(done[1])
+            else:
+                used |= nodes
+                made += 1
+                continue
+            for u in reversed(undos):
+                u()
+        if not made:
+            break
+    Q = np.array([q for q, ok in zip(t.quads, t.alive) if ok], dtype=np.int64).reshape(-1, 4)
+    return P, Q

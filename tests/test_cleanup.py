@@ -1,0 +1,73 @@
+"""The two-move topological clean-up (``_lookahead``) and the make-up around it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from domains import CATALOGUE
+
+import cadquad
+from cadquad._geometry import discretize_domain, parse_geometry
+from cadquad._lookahead import lookahead_cleanup
+from cadquad._makeup import make_up
+from cadquad._sizes import as_size_function
+from cadquad._split import SplitOptions, split_loops
+from cadquad._swap import ideal_valence
+
+
+def _made_up(name):
+    """A catalogue domain split and made up without the look-ahead pass."""
+    d = CATALOGUE[name]
+    poly = parse_geometry(d.geometry)[0]
+    sf = as_size_function(d.size)
+    dom = discretize_domain(poly, sf, np.deg2rad(30.0))
+    P, Q, h = split_loops(dom.loops, sf, SplitOptions(), compiled=False)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[: sum(len(lp) for lp in dom.loops)] = True
+    P, Q, h, fixed = make_up(P, Q, h, fixed, lookahead=False)
+    return P, Q, fixed
+
+
+def _cost(P, Q, fixed):
+    val = np.bincount(Q.ravel(), minlength=len(P))
+    used = val > 0
+    return int((((val - ideal_valence(P, Q, fixed)) ** 2)[used]).sum())
+
+
+def _areas(P, Q):
+    x, y = P[Q, 0], P[Q, 1]
+    return 0.5 * (x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1)
+
+
+def _edge_uses(Q):
+    e = np.sort(np.concatenate([Q[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    return counts
+
+
+@pytest.mark.parametrize("name", ["rail_coarse", "coastline_coarse", "rotated_squares_coarse"])
+def test_lookahead_never_raises_the_valence_cost_and_keeps_a_conforming_tiling(name):
+    P, Q, fixed = _made_up(name)
+    P2, Q2 = lookahead_cleanup(P, Q, fixed)
+    assert _cost(P2, Q2, fixed) <= _cost(P, Q, fixed)
+    old = {tuple(sorted(q)) for q in Q.tolist()}
+    new = np.array([tuple(sorted(q)) not in old for q in Q2.tolist()])
+    assert new.any() or name == "rotated_squares_coarse"
+    assert np.all(_areas(P2, Q2)[new] > 0)  # the raw split may hold inverted quads; no new ones
+    assert np.isclose(_areas(P2, Q2).sum(), _areas(P, Q).sum(), rtol=1e-12)
+    assert _edge_uses(Q2).max() <= 2  # no edge shared by three quads
+    np.testing.assert_array_equal(P2[fixed], P[fixed])  # boundary nodes never move
+
+
+def test_lookahead_finds_two_move_gains_the_greedy_swaps_miss():
+    P, Q, fixed = _made_up("rail_coarse")
+    P2, Q2 = lookahead_cleanup(P, Q, fixed)
+    assert _cost(P2, Q2, fixed) < _cost(P, Q, fixed)
+
+
+def test_lookahead_lowers_irregular_nodes_on_a_graded_domain():
+    d = CATALOGUE["rail_coarse"]
+    off = cadquad.quality(cadquad.mesh(d.geometry, size=d.size, lookahead=False))
+    on = cadquad.quality(cadquad.mesh(d.geometry, size=d.size))
+    assert on.irregular_fraction < off.irregular_fraction
+    assert on.sj_min > 0.3
