@@ -17,6 +17,7 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
+from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
 from ._split import SplitOptions, split_loops
@@ -54,9 +55,12 @@ class FaceOptions:
     tip_angle : float
         Boundary corners sharper than this (radians) get a kite quad of
         their own before splitting (0 turns it off).
-    retry_guards, retry_below : tuple of float, int
+    retry_guards, retry_weights, retry_below : tuple of float, tuple of Weights, int
         Faces with at most ``retry_below`` boundary nodes are also meshed
-        with these ``flat_angle_guard`` values; the best valid mesh is kept.
+        with these ``flat_angle_guard`` values and these eq. (1) weights
+        (every combination); the valid mesh with the best worst element is
+        kept. Larger faces try them in turn only if meshing fails. The
+        paper's algorithm alone: ``retry_guards=(), retry_weights=()``.
     """
 
     split: SplitOptions = field(default_factory=SplitOptions)
@@ -69,8 +73,13 @@ class FaceOptions:
     repair_rounds: int = 3
     compiled: bool | None = None
     retry_guards: tuple = (float(np.deg2rad(8.0)),)
+    retry_weights: tuple = (STRUCTURED_WEIGHTS,)
     tip_angle: float = float(np.deg2rad(12.0))
     retry_below: int = 400
+
+
+#: how much better (in worst scaled Jacobian) a retry variant must be to be kept
+_REAL_GAIN = 0.01
 
 
 def _check_loops(loops):
@@ -129,24 +138,29 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         from ._kernels import get_kernels
 
         compiled = compiled and get_kernels() is not None
-    # The guard against flat fixed corners trades constraint for quality; on
-    # small faces (cheap to mesh twice) the alternative guards are tried too
-    # and the valid mesh with the best worst element is kept.
-    # On larger faces they are tried only if the first guard fails.
+    # The guard against flat fixed corners trades constraint for quality, and
+    # the weights of eq. (1) angles for structure; on small faces (cheap to
+    # mesh several times) the alternatives are tried too and the valid mesh
+    # with the best worst element is kept (a later variant only if it is
+    # better by _REAL_GAIN: variants are for real gains, not for noise that
+    # would trade a symmetric mesh for a marginally better one).
+    # On larger faces they are tried only if the first variant fails.
     guards = [opt.split.flat_angle_guard]
     guards += [g for g in opt.retry_guards if g != guards[0]]
+    weights = [opt.split.weights]
+    weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
-    for g in guards:
+    for w, g in ((w, g) for w in weights for g in guards):
         if best is not None and nb > opt.retry_below:
             break
-        split = replace(opt.split, flat_angle_guard=g)
+        split = replace(opt.split, flat_angle_guard=g, weights=w)
         try:
             P, quads, h = _pipeline(loops, nb, size, replace(opt, split=split), compiled)
         except MeshingError as exc:
             first_error = first_error or exc
             continue
         worst = float(corner_jacobians(P, quads).min())
-        if best is None or worst > best[0]:
+        if best is None or worst > best[0] + _REAL_GAIN:
             best = (worst, P, quads, h)
     if best is None:
         raise first_error

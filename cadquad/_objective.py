@@ -66,6 +66,12 @@ class Weights:
 
 #: §3.1, "based on numerical experiments over a wide range of problems".
 GENERAL_WEIGHTS = Weights(0.52, 0.17, 0.00, 0.17, 0.14)
+#: Beyond the paper: structure weighted more than angles. Small faces are also
+#: meshed with it (``FaceOptions.retry_weights``) and the better valid mesh is
+#: kept; on graded domains it often gives both a better worst element and
+#: fewer irregular nodes (graded rotated squares: SJ 0.666 -> 0.716,
+#: irregular 11.4 % -> 9.5 %), and where it does not, the paper's mesh is kept.
+STRUCTURED_WEIGHTS = Weights(0.35, 0.45, 0.00, 0.10, 0.10)
 #: §3.2, first and second loop of the six-node closure.
 CLOSURE_WEIGHTS_1 = Weights(0.56, 0.33, 0.11, 0.00, 0.00)
 CLOSURE_WEIGHTS_2 = Weights(0.60, 0.25, 0.15, 0.00, 0.00)

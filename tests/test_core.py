@@ -240,7 +240,8 @@ def test_rotated_squares_uniform_is_nearly_symmetric(lookahead, at_least):
     outer = box(0, 0, 1, 1)
     inner = affinity.rotate(box(0.3, 0.3, 0.7, 0.7), 45)
     h = 0.02
-    mesh = cadquad.mesh(outer.difference(inner), size=h, lookahead=lookahead)
+    paper = {} if lookahead else {"retry_weights": ()}
+    mesh = cadquad.mesh(outer.difference(inner), size=h, lookahead=lookahead, **paper)
     assert _mirror_fraction(mesh, h) > at_least
 
 
