@@ -164,9 +164,14 @@ def mesh(
         Planar input: cap the size by the local width so that features
         thinner than ``h`` still get one element across (see ``_features``).
     **options
-        Face options: ``makeup``, ``lookahead``, ``smooth``, ``smooth_iterations``,
-        ``size_weight``, ``min_jacobian``, ``weights``, ``closure_weights``,
-        ``min_line_angle``, ``flat_angle_guard``, ``max_loops``.
+        Face options (:class:`cadquad._face.FaceOptions` and
+        :class:`cadquad._split.SplitOptions` fields): ``makeup``,
+        ``lookahead``, ``smooth``, ``smooth_iterations``, ``size_weight``,
+        ``min_jacobian``, ``repair_rounds``, ``retry_guards``,
+        ``retry_weights``, ``retry_below``, ``tip_angle``, ``compiled``,
+        ``weights``, ``closure_weights``, ``min_line_angle``,
+        ``flat_angle_guard``, ``max_loops``. The paper's algorithm alone:
+        ``lookahead=False, retry_weights=(), retry_guards=()``.
 
     Returns
     -------

@@ -21,6 +21,8 @@ gain, at most ``max_passes`` times.
 
 from __future__ import annotations
 
+import collections
+
 import numpy as np
 
 from ._split import FLAT_ANGLE_GUARD as _GUARD
@@ -30,26 +32,39 @@ __all__ = ["lookahead_cleanup"]
 
 #: largest cost a first move may add and still be tried
 _SLACK = 0
+#: rings of quads around the irregular nodes that a pair of moves can reach
+_RINGS = 3
 
 
 class _Topo:
-    """Quads with node-to-quad incidence, editable in place."""
+    """The quads of a patch with node-to-quad incidence, editable in place.
 
-    def __init__(self, P, quads, fixed, guard):
+    Only ``patch`` quads are loaded; valences stay global (``d`` is valence
+    minus ideal for every node), so a node on the patch's rim, whose quads
+    are not all loaded, is scored right and is simply not collapsed.
+    """
+
+    def __init__(self, P, quads, fixed, guard, patch):
         self.P = P
-        self.quads = [list(map(int, q)) for q in quads]
+        self.gid = patch
+        self.quads = [list(map(int, q)) for q in quads[patch]]
         self.alive = [True] * len(self.quads)
-        self.fixed = fixed
         self.guard = guard
-        self.inc = [set() for _ in range(len(P))]
+        self.inc = collections.defaultdict(set)
         for k, q in enumerate(self.quads):
             for v in q:
                 self.inc[v].add(k)
-        ideal = ideal_valence(P, np.asarray(quads), fixed)
-        self.d = [len(self.inc[v]) - int(ideal[v]) for v in range(len(P))]
+        ideal = ideal_valence(P, quads, fixed)
+        val = np.bincount(quads.ravel(), minlength=len(P))
+        self.d = (val - ideal).tolist()
+        self.val = val.tolist()
         self.xy = P.tolist()
         self.fix = fixed.tolist()
         self.cos_guard = float(np.cos(guard))
+
+    def complete(self, v):
+        """Whether every quad of ``v`` is in the patch."""
+        return len(self.inc[v]) == self.val[v]
 
     def dev(self, v):
         return self.d[v]
@@ -58,10 +73,12 @@ class _Topo:
         for v in self.quads[k]:
             self.inc[v].discard(k)
             self.d[v] -= 1
+            self.val[v] -= 1
         self.quads[k] = q
         for v in q:
             self.inc[v].add(k)
             self.d[v] += 1
+            self.val[v] += 1
 
     def quad_ok(self, q):
         """Positive area and no flat, reflex or cusp corner at a fixed node."""
@@ -142,9 +159,12 @@ class _Topo:
         q = self.quads[k]
         for i in (0, 1):
             a, b, c, d = q[i:] + q[:i]
-            if self.fix[a] or self.fix[c] or len(self.inc[a]) != 3 or len(self.inc[c]) != 3:
+            val = self.val
+            if self.fix[a] or self.fix[c] or val[a] != 3 or val[c] != 3:
                 continue
-            if len(self.inc[b]) < 4 or len(self.inc[d]) < 4 or len(self.inc[a] & self.inc[c]) > 1:
+            if not (self.complete(a) and self.complete(c)):
+                continue  # the merged node's quads must all be here to be checked
+            if val[b] < 4 or val[d] < 4 or len(self.inc[a] & self.inc[c]) > 1:
                 continue
             out.append((k, a, b, c, d))
         return out
@@ -255,22 +275,50 @@ def _nodes_of(t, ks):
     return {v for k in ks for v in t.quads[k]}
 
 
+def _grow(t: _Topo, nodes: set) -> set:
+    """``nodes`` and every node sharing a loaded quad with one of them."""
+    out = set(nodes)
+    for v in nodes:
+        for k in t.inc[v]:
+            out.update(t.quads[k])
+    return out
+
+
+def _patch(quads, fixed, ideal, rings: int = _RINGS) -> np.ndarray:
+    """Quads within ``rings`` rings of the irregular free nodes (indices)."""
+    val = np.bincount(quads.ravel(), minlength=len(fixed))
+    mark = (val != ideal) & ~fixed & (val > 0)
+    sel = np.zeros(len(quads), dtype=bool)
+    for _ in range(rings):
+        sel = mark[quads].any(1)
+        mark = np.zeros_like(mark)
+        mark[quads[sel].ravel()] = True
+    return np.flatnonzero(sel)
+
+
 def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD):
     """Lower the valence deviation by single and paired moves; returns ``P, quads``.
 
     Each pass finds the best sequence at every irregular free node on the
     same mesh, then applies them best first, skipping any that shares a node
     with one already applied. So symmetric configurations get symmetric
-    moves (the uniform rotated squares stay symmetric) and the result does
-    not depend on the node numbering beyond ties. ``P`` is copied (collapses
-    move nodes); nodes left unused are dropped by the caller.
+    moves, and the result does not depend on the node numbering beyond
+    ties. Only the quads within ``_RINGS`` rings of irregular nodes are
+    loaded: a pair of moves reaches no further, and a regular region costs
+    nothing. ``P`` is copied (collapses move nodes); nodes left unused are
+    dropped by the caller.
     """
     P = np.array(P, dtype=np.float64, copy=True)
-    t = _Topo(P, quads, fixed, guard)
+    quads = np.asarray(quads, dtype=np.int64)
+    patch = _patch(quads, fixed, ideal_valence(P, quads, fixed))
+    if not len(patch):
+        return P, quads
+    t = _Topo(P, quads, fixed, guard, patch)
+    visit = sorted(t.inc)
     for _ in range(max_passes):
         found = []
-        for v in range(len(P)):
-            if t.fix[v] or not t.inc[v] or t.d[v] == 0:
+        for v in visit:
+            if t.fix[v] or t.d[v] == 0 or not t.complete(v):
                 continue
             b = _best_at(t, v)
             if b is not None:
@@ -295,5 +343,13 @@ def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUAR
                 u()
         if not made:
             break
-    Q = np.array([q for q, ok in zip(t.quads, t.alive) if ok], dtype=np.int64).reshape(-1, 4)
-    return P, Q
+        # a node's best pair of moves changes only if its neighbourhood did
+        visit = sorted(_grow(t, _grow(t, used)))
+    out = quads.copy()
+    keep = np.ones(len(quads), dtype=bool)
+    for k, g in enumerate(t.gid):
+        if t.alive[k]:
+            out[g] = t.quads[k]
+        else:
+            keep[g] = False
+    return P, out[keep]

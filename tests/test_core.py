@@ -311,3 +311,16 @@ def test_narrow_channel_is_meshed_across():
     channel = LineString([(0, 0), (1, 0.3), (2, 0), (3, 0.5)]).buffer(0.03)
     mesh = cadquad.mesh(channel, size=0.1)
     _check_invariants(mesh, channel)
+
+
+def test_retry_weights_keep_the_better_mesh_and_the_papers_on_ties():
+    """Small faces are also meshed with the structure-weighted eq. (1) weights."""
+    d = CATALOGUE["rotated_squares_graded"]
+    paper = cadquad.mesh(d.geometry, size=d.size, retry_weights=())
+    both = cadquad.mesh(d.geometry, size=d.size)
+    assert cadquad.quality(both).sj_min > cadquad.quality(paper).sj_min + 0.01  # 0.716 vs 0.666
+    # the coarse uniform squares: the variant is not better by 0.01, so the paper's mesh stays
+    d = CATALOGUE["rotated_squares_coarse"]
+    paper = cadquad.mesh(d.geometry, size=d.size, retry_weights=())
+    both = cadquad.mesh(d.geometry, size=d.size)
+    np.testing.assert_array_equal(paper.quads, both.quads)
