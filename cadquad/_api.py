@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import logging
 import os
+from dataclasses import replace
 
 import numpy as np
 
 from ._errors import CadquadError, MeshingError, TooManyElementsError
 from ._face import FaceOptions, mesh_face_loops
 from ._features import ThinFeatureCap, point_caps, thin_feature_cap
+from ._geom2d import corner_jacobians
 from ._geometry import discretize_domain, parse_geometry
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeLike, as_size_function
@@ -216,7 +218,7 @@ class _ScaledSize:
 
 
 def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
-    """Discretize and mesh one polygon; on failure retry with smaller sizes.
+    """Discretize and mesh one polygon; refine locally where elements fail or are poor.
 
     Planar input owns its boundary, so a face that cannot be made valid is
     retried, first *locally*: the size is capped at half its value around the
@@ -225,8 +227,13 @@ def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
     ``_LOCAL_ROUNDS`` times. A bad bend of a channel is then refined at the
     bend and nowhere else. Only if that fails is the whole face refined: the
     size capped at a quarter of the bounding-box diagonal (a size far larger
-    than the domain) and then halved, up to three times. The first valid mesh
-    is returned; the retries are logged.
+    than the domain) and then halved, up to three times.
+
+    A valid mesh whose worst element is *poor* (a corner with scaled Jacobian
+    below ``_POOR``) is refined the same way around its poor elements, up to
+    ``_QUALITY_ROUNDS`` times, while that makes the worst of them better;
+    the best mesh is kept. Corners that are a sharp input corner on their own
+    (a boundary node of one quad) are left out: no refinement changes them.
     """
     x0, y0, x1, y1 = poly.bounds
     cap = 0.25 * float(np.hypot(x1 - x0, y1 - y0))
@@ -237,22 +244,34 @@ def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
             ring = np.asarray(poly.exterior.coords)
             h_max = psf.constant if psf.constant is not None else float(psf(ring).max())
             psf = thin_feature_cap(poly, psf, h_max)
-        base, spots, caps = psf, [], []
+        base, spots, caps, best, polish = psf, [], [], None, 0
+        # polishing rounds try the variants of FaceOptions.retry_weights only on failure
+        once = replace(fopt, retry_below=-1)
         for r in range(1 + (_LOCAL_ROUNDS if k == 0 else 0)):
             try:
                 dom = discretize_domain(poly, psf, feature_angle, part)
-                P, Q, h = mesh_face_loops(dom.loops, psf, options=fopt)
+                P, Q, h = mesh_face_loops(dom.loops, psf, options=once if polish else fopt)
             except MeshingError as exc:
                 first = first or exc
                 log.info("retrying a polygon with smaller sizes after: %s", exc)
-                if exc.where is None or not len(exc.where):
+                if best is not None or exc.where is None or not len(exc.where):
                     break
-                spots.append(exc.where)
-                caps.append(0.5 * psf(exc.where))
-                local = np.concatenate(caps)
-                psf = ThinFeatureCap(base, point_caps(np.concatenate(spots), local, local.max()))
-                continue
-            if k or r:
+                where = exc.where
+            else:
+                worst, where = _poor_elements(P, Q, sum(len(lp) for lp in dom.loops))
+                if best is not None and worst <= best[0]:
+                    break  # refining made the poor elements no better
+                best = (worst, dom, P, Q, h, r)
+                if k or not len(where) or polish == _QUALITY_ROUNDS:
+                    break
+                polish += 1
+            spots.append(where)
+            caps.append(0.5 * psf(where))
+            local = np.concatenate(caps)
+            psf = ThinFeatureCap(base, point_caps(np.concatenate(spots), local, local.max()))
+        if best is not None:
+            _, dom, P, Q, h, r = best
+            if first is not None:
                 how = f"locally, {r} rounds" if not k else f"cap {c:.3g}, factor {f:g}"
                 log.warning("meshed with sizes reduced (%s) after: %s", how, first)
             return dom, P, Q, h
@@ -261,6 +280,25 @@ def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
 
 #: rounds of local refinement around invalid elements before the face is refined
 _LOCAL_ROUNDS = 4
+#: a corner with a scaled Jacobian below this is poor, and refined around
+_POOR = 0.2
+#: rounds of local refinement around poor elements of a valid mesh
+_QUALITY_ROUNDS = 2
+
+
+def _poor_elements(P, Q, nb):
+    """Worst improvable corner and the nodes of the quads with a poor one.
+
+    A corner at a boundary node that belongs to one quad only is the input's
+    own corner: no refinement changes it, so it is not counted.
+    """
+    sj = corner_jacobians(P, Q)
+    val = np.bincount(Q.ravel(), minlength=len(P))
+    fixed_alone = (Q < nb) & (val[Q] == 1)
+    free_sj = np.where(fixed_alone, np.inf, sj)
+    worst = float(free_sj.min()) if np.isfinite(free_sj).any() else 1.0
+    poor = (free_sj < _POOR).any(1)
+    return min(worst, 1.0), P[np.unique(Q[poor])]
 
 
 def _mesh_polygons(polygons, sf, feature_angle, fopt, errors, thin_features=True) -> QuadMesh:

@@ -338,6 +338,29 @@ def test_failing_bends_are_refined_locally(caplog):
     assert stats["n_quads"] < 0.5 * no_cap.n_quads, (stats["n_quads"], no_cap.n_quads)
 
 
+#: a channel 0.08 wide with round joins at h = 2 widths (long run, 'square/round')
+_HAIRPIN = Polygon(
+    [(0.1606, 1.0079), (-0.0472, -0.0315), (0.0315, -0.0472), (0.2107, 0.8487), (0.5141, -0.0133),
+     (0.534, -0.0359), (0.5627, -0.0387), (0.5691, -0.0363), (0.5862, -0.0209), (0.5911, -0.009),
+     (0.719, 0.5502), (0.6408, 0.5681), (0.554, 0.1889), (0.3851, 1.0081), (0.3679, 1.0335),
+     (0.3377, 1.0393), (0.3123, 1.0221), (0.3065, 0.9919), (0.3928, 0.573), (0.2379, 1.0133),
+     (0.2143, 1.0375), (0.1806, 1.0351)]
+)  # fmt: skip
+
+
+def test_poor_elements_are_refined_locally(monkeypatch):
+    """A valid mesh with a corner below SJ 0.2 gets local refinement rounds around it."""
+    import cadquad._api as api
+
+    h = 0.1626
+    polished = cadquad.mesh(_HAIRPIN, h)
+    stats = check_mesh(polished, _HAIRPIN)
+    monkeypatch.setattr(api, "_QUALITY_ROUNDS", 0)
+    raw = check_mesh(cadquad.mesh(_HAIRPIN, h), _HAIRPIN)
+    assert raw["sj_min"] < 0.2 < 0.3 < stats["sj_min"], (raw["sj_min"], stats["sj_min"])
+    assert stats["n_quads"] < 1.5 * raw["n_quads"]  # local, not a refined face
+
+
 @pytest.mark.parametrize("degrees", [15.0, 25.0, 40.0])
 def test_sharp_tip_gets_a_kite_not_a_cascade(degrees):
     """A convex corner of a few degrees: the worst element is the tip's, near sin(θ).
