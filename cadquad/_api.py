@@ -244,19 +244,24 @@ def _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part=0):
             ring = np.asarray(poly.exterior.coords)
             h_max = psf.constant if psf.constant is not None else float(psf(ring).max())
             psf = thin_feature_cap(poly, psf, h_max)
-        base, spots, caps, best, polish = psf, [], [], None, 0
-        # polishing rounds try the variants of FaceOptions.retry_weights only on failure
+        base, spots, caps, best, polish, n_bad = psf, [], [], None, 0, np.inf
+        # the variants of FaceOptions.retry_weights are for the first attempt; a
+        # polishing round tries them only on failure, a repair round not at all
         once = replace(fopt, retry_below=-1)
+        single = replace(fopt, retry_guards=(), retry_weights=())
         for r in range(1 + (_LOCAL_ROUNDS if k == 0 else 0)):
+            opt_r = fopt if r == 0 else (once if polish else single)
             try:
                 dom = discretize_domain(poly, psf, feature_angle, part)
-                P, Q, h = mesh_face_loops(dom.loops, psf, options=once if polish else fopt)
+                P, Q, h = mesh_face_loops(dom.loops, psf, options=opt_r)
             except MeshingError as exc:
                 first = first or exc
                 log.info("retrying a polygon with smaller sizes after: %s", exc)
                 if best is not None or exc.where is None or not len(exc.where):
                     break
-                where = exc.where
+                if len(exc.where) >= n_bad:
+                    break  # the invalid region does not shrink: refine the whole face
+                where, n_bad = exc.where, len(exc.where)
             else:
                 worst, where = _poor_elements(P, Q, sum(len(lp) for lp in dom.loops))
                 if best is not None and worst <= best[0]:
@@ -289,13 +294,17 @@ _QUALITY_ROUNDS = 2
 def _poor_elements(P, Q, nb):
     """Worst improvable corner and the nodes of the quads with a poor one.
 
-    A corner at a boundary node that belongs to one quad only is the input's
-    own corner: no refinement changes it, so it is not counted.
+    An acute corner at a boundary node that belongs to one quad only is a
+    sharp corner of the input, whose scaled Jacobian ``sin θ`` no mesh can
+    beat: it is not counted. (An obtuse one is: two quads there would do
+    better.)
     """
     sj = corner_jacobians(P, Q)
     val = np.bincount(Q.ravel(), minlength=len(P))
-    fixed_alone = (Q < nb) & (val[Q] == 1)
-    free_sj = np.where(fixed_alone, np.inf, sj)
+    X = P[Q]
+    dot = ((np.roll(X, -1, axis=1) - X) * (np.roll(X, 1, axis=1) - X)).sum(-1)
+    sharp_input = (Q < nb) & (val[Q] == 1) & (dot > 0)
+    free_sj = np.where(sharp_input, np.inf, sj)
     worst = float(free_sj.min()) if np.isfinite(free_sj).any() else 1.0
     poor = (free_sj < _POOR).any(1)
     return min(worst, 1.0), P[np.unique(Q[poor])]
