@@ -11,6 +11,7 @@ The per-face pipeline, each stage a module with plain arrays in and out::
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from functools import partial
 
 import numpy as np
 
@@ -231,17 +232,15 @@ def _pipeline(loops, nb, size, opt, compiled):
         P, quads, h, fixed = make_up(
             P, quads, h, fixed, guard=opt.split.flat_angle_guard, lookahead=opt.lookahead
         )
+    smooth = partial(
+        smooth_points,
+        size=size,
+        iterations=opt.smooth_iterations,
+        size_weight=opt.size_weight,
+        compiled=compiled,
+    )
     if opt.smooth:
-        P = smooth_points(
-            P,
-            quads,
-            fixed,
-            h,
-            size=size,
-            iterations=opt.smooth_iterations,
-            size_weight=opt.size_weight,
-            compiled=compiled,
-        )
+        P = smooth(P, quads, fixed, h)
     # what smoothing could not make valid is pillowed and smoothed again
     for _ in range(opt.repair_rounds):
         sj = corner_jacobians(P, quads)
@@ -249,16 +248,7 @@ def _pipeline(loops, nb, size, opt, compiled):
         if not len(bad) or not opt.smooth:
             break
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
-        P = smooth_points(
-            P,
-            quads,
-            fixed,
-            h,
-            size=size,
-            iterations=opt.smooth_iterations,
-            size_weight=opt.size_weight,
-            compiled=compiled,
-        )
+        P = smooth(P, quads, fixed, h)
     if size.constant is None:
         h = size(P)
     sj = corner_jacobians(P, quads)

@@ -321,7 +321,8 @@ def discretize_domain(
         loops, curve_nodes, corner_nodes = _place_nodes(curves, n, ring_ids, len(rings))
         if _loops_valid(loops):
             break
-        dev = np.array([_chord_deviation(c, curve_nodes[i], loops) for i, c in enumerate(curves)])
+        allpts = np.concatenate(loops)
+        dev = np.array([_chord_deviation(c, allpts[ids]) for c, ids in zip(curves, curve_nodes)])
         j = int(np.argmax(dev))
         n[j] += max(1, n[j] // 2)
         n = fix_parity(n, nstar, minimum=n)
@@ -374,10 +375,9 @@ def _loops_valid(loops) -> bool:
     return bool(Polygon(loops[0], loops[1:]).is_valid)
 
 
-def _chord_deviation(curve, ids, loops) -> float:
+def _chord_deviation(curve, chain_xy) -> float:
     """Largest distance from the curve's true vertices to its chain of nodes."""
-    allpts = np.concatenate(loops)
-    chain = shapely.LineString(allpts[ids]) if len(ids) > 1 else None
-    if chain is None:
+    if len(chain_xy) < 2:
         return 0.0
+    chain = shapely.LineString(chain_xy)
     return float(shapely.distance(shapely.points(curve.points), chain).max())

@@ -14,9 +14,10 @@ inside and ``round(θ / (π/2))`` at a boundary node of angle ``θ``.
 Geometry guards as in the swaps: no new quad with non-positive area or with a
 flat, reflex or cusp corner at a fixed node; a collapse puts the merged node
 at the midpoint and requires every quad around it to keep a positive area.
-Boundary nodes never move or merge. Each pass visits every irregular node
-once (see :func:`lookahead_cleanup` for the order); passes repeat while they
-gain, at most ``max_passes`` times.
+Boundary nodes never move or merge. The first pass visits every irregular
+node, later ones only those whose neighbourhood changed (see
+:func:`lookahead_cleanup` for the order); passes repeat while they gain, at
+most ``max_passes`` times.
 """
 
 from __future__ import annotations
@@ -44,17 +45,15 @@ class _Topo:
     are not all loaded, is scored right and is simply not collapsed.
     """
 
-    def __init__(self, P, quads, fixed, guard, patch):
+    def __init__(self, P, quads, fixed, guard, patch, ideal):
         self.P = P
         self.gid = patch
         self.quads = [list(map(int, q)) for q in quads[patch]]
         self.alive = [True] * len(self.quads)
-        self.guard = guard
         self.inc = collections.defaultdict(set)
         for k, q in enumerate(self.quads):
             for v in q:
                 self.inc[v].add(k)
-        ideal = ideal_valence(P, quads, fixed)
         val = np.bincount(quads.ravel(), minlength=len(P))
         self.d = (val - ideal).tolist()
         self.val = val.tolist()
@@ -65,9 +64,6 @@ class _Topo:
     def complete(self, v):
         """Whether every quad of ``v`` is in the patch."""
         return len(self.inc[v]) == self.val[v]
-
-    def dev(self, v):
-        return self.d[v]
 
     def _set(self, k, q):
         for v in self.quads[k]:
@@ -310,10 +306,11 @@ def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUAR
     """
     P = np.array(P, dtype=np.float64, copy=True)
     quads = np.asarray(quads, dtype=np.int64)
-    patch = _patch(quads, fixed, ideal_valence(P, quads, fixed))
+    ideal = ideal_valence(P, quads, fixed)
+    patch = _patch(quads, fixed, ideal)
     if not len(patch):
         return P, quads
-    t = _Topo(P, quads, fixed, guard, patch)
+    t = _Topo(P, quads, fixed, guard, patch, ideal)
     visit = sorted(t.inc)
     for _ in range(max_passes):
         found = []

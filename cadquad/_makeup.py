@@ -19,7 +19,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._lookahead import lookahead_cleanup
+from ._repair import pillow
 from ._split import FLAT_ANGLE_GUARD as _GUARD
+from ._swap import swap_edges
 
 __all__ = ["make_up"]
 
@@ -126,14 +129,9 @@ def make_up(
     Returns new ``P, quads, h, fixed`` with unused nodes dropped; the fixed
     (boundary) nodes keep their indices, which come first.
     """
-    from ._repair import pillow
-
     P = np.asarray(P, dtype=np.float64)
     quads = np.asarray(quads, dtype=np.int64)
     h = np.asarray(h, dtype=np.float64)
-    from ._lookahead import lookahead_cleanup
-    from ._swap import swap_edges
-
     # swaps can bring two valence-3 nodes opposite in a quad, which element
     # elimination then collapses, so the three operations alternate
     for _ in range(max_passes):
