@@ -168,12 +168,12 @@ def mesh(
     **options
         Face options (:class:`cadquad._face.FaceOptions` and
         :class:`cadquad._split.SplitOptions` fields): ``makeup``,
-        ``lookahead``, ``smooth``, ``smooth_iterations``, ``size_weight``,
+        ``lookahead``, ``glide``, ``smooth``, ``smooth_iterations``, ``size_weight``,
         ``min_jacobian``, ``repair_rounds``, ``retry_guards``,
         ``retry_weights``, ``retry_below``, ``tip_angle``, ``compiled``,
         ``weights``, ``closure_weights``, ``min_line_angle``,
         ``flat_angle_guard``, ``max_loops``. The paper's algorithm alone:
-        ``lookahead=False, retry_weights=(), retry_guards=()``.
+        ``lookahead=False, glide=False, retry_weights=(), retry_guards=()``.
 
     Returns
     -------

@@ -39,6 +39,10 @@ class FaceOptions:
     lookahead : bool
         Also apply the two-move clean-up of ``_lookahead`` (beyond the
         paper: fewer irregular nodes, at some cost in symmetry and time).
+    glide : bool
+        Also carry 3-5 pairs along zero-cost swaps until they vanish at a
+        wall or against an opposite pair (``_glide``, beyond the paper: far
+        fewer irregular nodes on graded faces).
     smooth : bool
         Apply the size-preserving smoothing (§4.3).
     smooth_iterations : int
@@ -67,6 +71,7 @@ class FaceOptions:
     split: SplitOptions = field(default_factory=SplitOptions)
     makeup: bool = True
     lookahead: bool = True
+    glide: bool = True
     smooth: bool = True
     smooth_iterations: int = 12
     size_weight: float = 0.5
@@ -230,7 +235,14 @@ def _pipeline(loops, nb, size, opt, compiled):
         fixed = np.concatenate([fixed, np.zeros(len(tips), dtype=bool)])
     if opt.makeup:
         P, quads, h, fixed = make_up(
-            P, quads, h, fixed, guard=opt.split.flat_angle_guard, lookahead=opt.lookahead
+            P,
+            quads,
+            h,
+            fixed,
+            guard=opt.split.flat_angle_guard,
+            lookahead=opt.lookahead,
+            glide=opt.glide,
+            compiled=compiled,
         )
     smooth = partial(
         smooth_points,

@@ -484,3 +484,605 @@ def min_corner_det(P, quads, hq2):
             if s < smin:
                 smin = s
     return smin
+
+
+# -- dislocation glide (reference: ``_glide``) ---------------------------------
+# A move is 14 ints: k, k2, qa[4], qb[4], a, b, c, d (the swap of the edge a-b
+# shared by quads k and k2 for the diagonal c-d; see ``_Topo.swaps_of``).
+# A recorded move adds the two quads it replaced: 22 ints.
+_MV = 14
+_REC = 22
+
+
+@nb.njit(cache=True)
+def _g_set(quads, inc, cnt, d, val, k, q0, q1, q2, q3):
+    """Reference: ``_Topo._set``; False when a node would exceed its incidence slots."""
+    for i in range(4):
+        v = quads[k, i]
+        for s in range(cnt[v]):
+            if inc[v, s] == k:
+                cnt[v] -= 1
+                inc[v, s] = inc[v, cnt[v]]
+                break
+        d[v] -= 1
+        val[v] -= 1
+    quads[k, 0] = q0
+    quads[k, 1] = q1
+    quads[k, 2] = q2
+    quads[k, 3] = q3
+    ok = True
+    for i in range(4):
+        v = quads[k, i]
+        present = False
+        for s in range(cnt[v]):
+            if inc[v, s] == k:
+                present = True
+                break
+        if not present:
+            if cnt[v] == inc.shape[1]:
+                ok = False
+            else:
+                inc[v, cnt[v]] = k
+                cnt[v] += 1
+        d[v] += 1
+        val[v] += 1
+    return ok
+
+
+@nb.njit(cache=True)
+def _g_quad_ok(xy, fix, q0, q1, q2, q3, cg):
+    """Reference: ``_Topo.quad_ok``."""
+    q = (q0, q1, q2, q3)
+    area = 0.0
+    for i in range(4):
+        j = q[(i + 1) % 4]
+        area += xy[q[i], 0] * xy[j, 1] - xy[j, 0] * xy[q[i], 1]
+    if area <= 0:
+        return False
+    for i in range(4):
+        if not fix[q[i]]:
+            continue
+        p = q[(i + 3) % 4]
+        n = q[(i + 1) % 4]
+        x0 = xy[q[i], 0]
+        y0 = xy[q[i], 1]
+        ax = xy[n, 0] - x0
+        ay = xy[n, 1] - y0
+        bx = xy[p, 0] - x0
+        by = xy[p, 1] - y0
+        cross = ax * by - ay * bx
+        dot = ax * bx + ay * by
+        norm = (ax * ax + ay * ay) ** 0.5 * (bx * bx + by * by) ** 0.5
+        if norm == 0:
+            return False
+        if cross <= 0 or dot > cg * norm or dot < -cg * norm:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _g_swap_ok(xy, fix, mv, cg):
+    return _g_quad_ok(xy, fix, mv[2], mv[3], mv[4], mv[5], cg) and _g_quad_ok(
+        xy, fix, mv[6], mv[7], mv[8], mv[9], cg
+    )
+
+
+@nb.njit(cache=True)
+def _g_diagonal(xy, mv):
+    """Reference: ``_glide._diagonal``."""
+    dx = xy[mv[12], 0] - xy[mv[13], 0]
+    dy = xy[mv[12], 1] - xy[mv[13], 1]
+    return dx * dx + dy * dy
+
+
+@nb.njit(cache=True)
+def _g_gain(d, mv):
+    """Reference: ``_Topo.swap_gain``."""
+    return 4 - 2 * (d[mv[10]] + d[mv[11]]) + 2 * (d[mv[12]] + d[mv[13]])
+
+
+@nb.njit(cache=True)
+def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains):
+    """Reference: ``_glide._swaps_around``; fills ``out``/``gains``, returns the count."""
+    m = 0
+    for i in range(nn):
+        m += cnt[nodes[i]]
+    ks = np.empty(m, dtype=np.int64)
+    m = 0
+    for i in range(nn):
+        v = nodes[i]
+        for s in range(cnt[v]):
+            ks[m] = inc[v, s]
+            m += 1
+    ks = np.unique(ks)
+    done = np.empty((4 * len(ks), 3), dtype=np.int64)
+    nd = 0
+    n = 0
+    hexa = np.empty(6, dtype=np.int64)
+    for k in ks:
+        for i in range(4):
+            a = quads[k, i]
+            b = quads[k, (i + 1) % 4]
+            if d[a] + d[b] < 0:
+                continue
+            k2 = -1
+            count = 0
+            for s in range(cnt[a]):
+                j = inc[a, s]
+                if j == k:
+                    continue
+                if quads[j, 0] == b or quads[j, 1] == b or quads[j, 2] == b or quads[j, 3] == b:
+                    k2 = j
+                    count += 1
+            if count != 1:
+                continue
+            dup = False
+            for e in range(nd):
+                if done[e, 0] == k2 and done[e, 1] == b and done[e, 2] == a:
+                    dup = True
+                    break
+            if dup:
+                continue
+            done[nd, 0] = k
+            done[nd, 1] = a
+            done[nd, 2] = b
+            nd += 1
+            jb = 0
+            while quads[k2, jb] != b:
+                jb += 1
+            if quads[k2, (jb + 1) % 4] != a:
+                continue
+            hexa[0] = b
+            hexa[1] = quads[k, (i + 2) % 4]
+            hexa[2] = quads[k, (i + 3) % 4]
+            hexa[3] = a
+            hexa[4] = quads[k2, (jb + 2) % 4]
+            hexa[5] = quads[k2, (jb + 3) % 4]
+            distinct = True
+            for x in range(6):
+                for y in range(x + 1, 6):
+                    if hexa[x] == hexa[y]:
+                        distinct = False
+            if not distinct:
+                continue
+            base = 4 - 2 * (d[a] + d[b])
+            for sdiag in (1, 2):
+                g = base + 2 * (d[hexa[sdiag]] + d[hexa[sdiag + 3]])
+                if g <= 0:
+                    if n == out.shape[0]:
+                        return -1
+                    out[n, 0] = k
+                    out[n, 1] = k2
+                    for x in range(4):
+                        out[n, 2 + x] = hexa[(sdiag + x) % 6]
+                    for x in range(4):
+                        out[n, 6 + x] = hexa[(sdiag + 3 + x) % 6]
+                    out[n, 10] = a
+                    out[n, 11] = b
+                    out[n, 12] = hexa[sdiag]
+                    out[n, 13] = hexa[sdiag + 3]
+                    gains[n] = g
+                    n += 1
+    return n
+
+
+@nb.njit(cache=True)
+def _g_after(d, fix, mv, out):
+    """Reference: ``_glide._after``; sorted defects into ``out``, returns their count."""
+    n = 0
+    for x in range(6):
+        v = mv[2 + x] if x < 4 else mv[3 + x]  # qa, then qb[1], qb[2]
+        dv = d[v]
+        if v == mv[10] or v == mv[11]:
+            dv -= 1
+        if v == mv[12] or v == mv[13]:
+            dv += 1
+        if not fix[v] and dv != 0:
+            out[n] = v
+            n += 1
+    # insertion sort (at most six)
+    for i in range(1, n):
+        x = out[i]
+        j = i - 1
+        while j >= 0 and out[j] > x:
+            out[j + 1] = out[j]
+            j -= 1
+        out[j + 1] = x
+    return n
+
+
+@nb.njit(cache=True)
+def _g_hex_defects(d, fix, mv, out):
+    """The sorted defects of the nodes of a made swap's hexagon (``_defects``)."""
+    n = 0
+    for x in range(6):
+        v = mv[2 + x] if x < 4 else mv[3 + x]  # qa, then qb[1], qb[2]
+        if not fix[v] and d[v] != 0:
+            out[n] = v
+            n += 1
+    for i in range(1, n):
+        x = out[i]
+        j = i - 1
+        while j >= 0 and out[j] > x:
+            out[j + 1] = out[j]
+            j -= 1
+        out[j + 1] = x
+    return n
+
+
+@nb.njit(cache=True)
+def _g_do(quads, inc, cnt, d, val, mv, log, nlog, rec, nrec, mark, stamp, vis):
+    """Make swap ``mv`` (already checked): log the old quads, record it, mark its nodes.
+
+    Returns ``(nlog, nrec, ok)``; ``ok`` is False on incidence overflow.
+    """
+    k = mv[0]
+    k2 = mv[1]
+    for x in range(_MV):
+        rec[nrec, x] = mv[x]
+    for x in range(4):
+        rec[nrec, _MV + x] = quads[k, x]
+        rec[nrec, _MV + 4 + x] = quads[k2, x]
+        log[nlog, 1 + x] = quads[k, x]
+        log[nlog + 1, 1 + x] = quads[k2, x]
+    log[nlog, 0] = k
+    log[nlog + 1, 0] = k2
+    ok = _g_set(quads, inc, cnt, d, val, k, mv[2], mv[3], mv[4], mv[5])
+    ok = _g_set(quads, inc, cnt, d, val, k2, mv[6], mv[7], mv[8], mv[9]) and ok
+    for x in range(6):
+        v = mv[2 + x] if x < 4 else mv[3 + x]
+        if mark[v] != stamp:
+            mark[v] = stamp
+            vis.append(v)
+    return nlog + 2, nrec + 1, ok
+
+
+@nb.njit(cache=True)
+def _g_undo(quads, inc, cnt, d, val, log, nlog):
+    for e in range(nlog - 1, -1, -1):
+        _g_set(quads, inc, cnt, d, val, log[e, 0], log[e, 1], log[e, 2], log[e, 3], log[e, 4])
+
+
+@nb.njit(cache=True)
+def _g_chain(quads, inc, cnt, d, val, xy, fix, cg, first, sx, sy, most, mark, stamp, vis, rec):
+    """Reference: ``_glide._chain``. Returns ``(moves in rec or -1, ok)``; the mesh is restored."""
+    log = np.empty((2 * most + 4, 5), dtype=np.int64)
+    nlog = 0
+    nrec = 0
+    ok = True
+    result = -1
+    if not _g_swap_ok(xy, fix, first, cg):
+        return -1, True
+    nlog, nrec, good = _g_do(quads, inc, cnt, d, val, first, log, nlog, rec, nrec, mark, stamp, vis)
+    ok = ok and good
+    cur = np.empty(6, dtype=np.int64)
+    ncur = _g_hex_defects(d, fix, first, cur)
+    seen = np.empty((most + 2, 6), dtype=np.int64)
+    nseen_len = np.empty(most + 2, dtype=np.int64)
+    seen[0, :ncur] = cur[:ncur]
+    nseen_len[0] = ncur
+    nseen = 1
+    reach = 0.0
+    cap = 64 * int(cnt.max() + 1)
+    out = np.empty((cap, _MV), dtype=np.int64)
+    gains = np.empty(cap, dtype=np.int64)
+    step_c = np.empty(cap, dtype=np.int64)
+    step_d = np.empty(cap)
+    step_g = np.empty(cap)
+    new = np.empty(6, dtype=np.int64)
+    while ok and ncur > 0 and nrec < most:
+        n = _g_swaps(quads, inc, cnt, d, cur, ncur, out, gains)
+        if n < 0:
+            ok = False
+            break
+        ending = -1
+        eg = 0
+        edg = 0.0
+        ns = 0
+        for c in range(n):
+            g = gains[c]
+            if g < 0:
+                dg = _g_diagonal(xy, out[c])
+                better = ending < 0 or g < eg or (g == eg and dg < edg)
+                if better and _g_swap_ok(xy, fix, out[c], cg):
+                    ending = c
+                    eg = g
+                    edg = dg
+            elif g == 0 and ending < 0:
+                nn = _g_after(d, fix, out[c], new)
+                if nn != ncur:
+                    continue
+                known = False
+                for e in range(nseen):
+                    if nseen_len[e] == nn:
+                        same = True
+                        for x in range(nn):
+                            if seen[e, x] != new[x]:
+                                same = False
+                                break
+                        if same:
+                            known = True
+                            break
+                if known:
+                    continue
+                x = 0.0
+                y = 0.0
+                for i in range(nn):
+                    x += xy[new[i], 0]
+                    y += xy[new[i], 1]
+                x = x / nn - sx
+                y = y / nn - sy
+                dist = (x * x + y * y) ** 0.5
+                if dist > reach + 1e-12:
+                    step_c[ns] = c
+                    step_d[ns] = dist
+                    step_g[ns] = _g_diagonal(xy, out[c])
+                    ns += 1
+        if ending >= 0:
+            nlog, nrec, good = _g_do(
+                quads, inc, cnt, d, val, out[ending], log, nlog, rec, nrec, mark, stamp, vis
+            )
+            ok = ok and good
+            result = nrec
+            break
+        # the furthest step whose quads pass the guards (then the shorter diagonal)
+        chosen = -1
+        while True:
+            bi = -1
+            for i in range(ns):
+                if step_c[i] < 0:
+                    continue
+                if (
+                    bi < 0
+                    or step_d[i] > step_d[bi]
+                    or (step_d[i] == step_d[bi] and step_g[i] < step_g[bi])
+                ):
+                    bi = i
+            if bi < 0:
+                break
+            if _g_swap_ok(xy, fix, out[step_c[bi]], cg):
+                chosen = bi
+                break
+            step_c[bi] = -1
+        if chosen < 0:
+            break
+        reach = step_d[chosen]
+        mv = out[step_c[chosen]]
+        ncur = _g_after(d, fix, mv, cur)
+        seen[nseen, :ncur] = cur[:ncur]
+        nseen_len[nseen] = ncur
+        nseen += 1
+        nlog, nrec, good = _g_do(
+            quads, inc, cnt, d, val, mv, log, nlog, rec, nrec, mark, stamp, vis
+        )
+        ok = ok and good
+    _g_undo(quads, inc, cnt, d, val, log, nlog)
+    return result, ok
+
+
+@nb.njit(cache=True)
+def _g_replay(quads, inc, cnt, d, val, xy, fix, cg, rec):
+    """Reference: ``_glide._replay``. Returns ``(made, ok)``."""
+    log = np.empty((2 * len(rec) + 2, 5), dtype=np.int64)
+    nlog = 0
+    gain = 0
+    made = True
+    ok = True
+    for r in range(len(rec)):
+        k = rec[r, 0]
+        k2 = rec[r, 1]
+        same = True
+        for x in range(4):
+            if quads[k, x] != rec[r, _MV + x] or quads[k2, x] != rec[r, _MV + 4 + x]:
+                same = False
+        if not same:
+            made = False
+            break
+        gain += _g_gain(d, rec[r])
+        if not _g_swap_ok(xy, fix, rec[r], cg):
+            made = False
+            break
+        for x in range(4):
+            log[nlog, 1 + x] = quads[k, x]
+            log[nlog + 1, 1 + x] = quads[k2, x]
+        log[nlog, 0] = k
+        log[nlog + 1, 0] = k2
+        nlog += 2
+        ok = _g_set(quads, inc, cnt, d, val, k, rec[r, 2], rec[r, 3], rec[r, 4], rec[r, 5]) and ok
+        ok = _g_set(quads, inc, cnt, d, val, k2, rec[r, 6], rec[r, 7], rec[r, 8], rec[r, 9]) and ok
+    if made and gain < 0:
+        return True, ok
+    _g_undo(quads, inc, cnt, d, val, log, nlog)
+    return False, ok
+
+
+@nb.njit(cache=True)
+def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
+    """Reference: ``_glide.glide_cleanup`` on ``quads`` (changed in place).
+
+    Returns False if a node outgrew its incidence slots (the caller then
+    falls back to the reference; it never happens on a sane mesh).
+    """
+    N = xy.shape[0]
+    M = quads.shape[0]
+    val = np.zeros(N, dtype=np.int64)
+    cnt = np.zeros(N, dtype=np.int64)
+    for k in range(M):
+        for i in range(4):
+            val[quads[k, i]] += 1
+            if inpatch[k]:
+                cnt[quads[k, i]] += 1
+    d = val - ideal
+    inc = np.empty((N, int(cnt.max()) + 16), dtype=np.int64)
+    fill = np.zeros(N, dtype=np.int64)
+    for k in range(M):
+        if inpatch[k]:
+            for i in range(4):
+                v = quads[k, i]
+                inc[v, fill[v]] = k
+                fill[v] += 1
+    order = np.flatnonzero(cnt > 0)
+    fail_off = np.full(N, -1, dtype=np.int64)
+    fail_len = np.full(N, -1, dtype=np.int64)
+    vis = [np.int64(0)]
+    vis.pop()
+    changed = np.zeros(N, dtype=np.bool_)
+    mark = np.full(N, -1, dtype=np.int64)
+    stamp = 0
+    rec = np.empty((max_steps + 2, _REC), dtype=np.int64)
+    best = np.empty_like(rec)
+    cap = 64 * int(cnt.max() + 1)
+    out = np.empty((cap, _MV), dtype=np.int64)
+    gains = np.empty(cap, dtype=np.int64)
+    pair = np.empty(cap, dtype=np.int64)
+    # the pairs searched in a pass, listed under each of their nodes
+    head = np.full(N, -1, dtype=np.int64)
+    head_pass = np.full(N, -1, dtype=np.int64)
+    for p in range(max_passes):
+        found_v = [np.int64(0)]
+        found_v.pop()
+        found_n = [np.int64(0)]
+        found_n.pop()
+        found_rec = [rec[:0].copy()]
+        found_rec.pop()
+        e_pair = [pair[:0].copy()]
+        e_pair.pop()
+        e_off = [np.int64(0)]
+        e_off.pop()
+        e_len = [np.int64(0)]
+        e_len.pop()
+        e_next = [np.int64(0)]
+        e_next.pop()
+        for v in order:
+            if fix[v] or d[v] == 0 or cnt[v] != val[v]:
+                continue
+            if fail_len[v] >= 0:
+                touched = False
+                for i in range(fail_off[v], fail_off[v] + fail_len[v]):
+                    if changed[vis[i]]:
+                        touched = True
+                        break
+                if not touched:
+                    continue
+            # the pair: v and the free nodes of its quads of opposite deviation
+            npair = 1
+            pair[0] = v
+            for s in range(cnt[v]):
+                k = inc[v, s]
+                for i in range(4):
+                    w = quads[k, i]
+                    if not fix[w] and d[w] == -d[v]:
+                        dup = False
+                        for j in range(npair):
+                            if pair[j] == w:
+                                dup = True
+                                break
+                        if not dup:
+                            pair[npair] = w
+                            npair += 1
+            pr = np.sort(pair[:npair])
+            hit = -1
+            if head_pass[v] == p:
+                e = head[v]
+                while e >= 0:
+                    q = e_pair[e]
+                    if len(q) == npair and (q == pr).all():
+                        hit = e
+                        break
+                    e = e_next[e]
+            if hit >= 0:
+                if e_len[hit] >= 0:
+                    fail_off[v] = e_off[hit]
+                    fail_len[v] = e_len[hit]
+                continue
+            stamp += 1
+            start = len(vis)
+            sx = 0.0
+            sy = 0.0
+            for i in range(npair):
+                sx += xy[pr[i], 0]
+                sy += xy[pr[i], 1]
+            sx = sx / npair
+            sy = sy / npair
+            n = _g_swaps(quads, inc, cnt, d, pr, npair, out, gains)
+            if n < 0:
+                return False
+            firsts = out[:n].copy()
+            fg = gains[:n].copy()
+            got = -1
+            best_diag = 0.0
+            for c in range(n):
+                if fg[c] != 0:
+                    continue
+                most = max_steps if got < 0 else got
+                m, ok = _g_chain(
+                    quads,
+                    inc,
+                    cnt,
+                    d,
+                    val,
+                    xy,
+                    fix,
+                    cg,
+                    firsts[c],
+                    sx,
+                    sy,
+                    most,
+                    mark,
+                    stamp,
+                    vis,
+                    rec,
+                )
+                if not ok:
+                    return False
+                if m >= 0:
+                    diag = 0.0
+                    for r in range(m):
+                        diag += _g_diagonal(xy, rec[r])
+                    if got < 0 or m < got or (m == got and diag < best_diag):
+                        got = m
+                        best_diag = diag
+                        best[:m] = rec[:m]
+            if got < 0:
+                res_off = start
+                res_len = len(vis) - start
+                fail_off[v] = res_off
+                fail_len[v] = res_len
+            else:
+                res_off = -1
+                res_len = -1
+                fail_len[v] = -1
+                found_v.append(v)
+                found_n.append(got)
+                found_rec.append(best[:got].copy())
+            # the entry is listed under every node of the pair
+            for i in range(npair):
+                w = pr[i]
+                if head_pass[w] != p:
+                    head_pass[w] = p
+                    head[w] = -1
+                e_pair.append(pr)
+                e_off.append(res_off)
+                e_len.append(res_len)
+                e_next.append(head[w])
+                head[w] = len(e_pair) - 1
+        nf = len(found_v)
+        keys = np.empty(nf, dtype=np.int64)
+        for i in range(nf):
+            keys[i] = found_n[i] * N + found_v[i]
+        new_changed = np.zeros(N, dtype=np.bool_)
+        made_any = False
+        for i in np.argsort(keys):
+            r = found_rec[i]
+            made, ok = _g_replay(quads, inc, cnt, d, val, xy, fix, cg, r)
+            if not ok:
+                return False
+            if made:
+                made_any = True
+                for m in range(len(r)):
+                    for x in range(6):
+                        new_changed[r[m, 2 + x] if x < 4 else r[m, 3 + x]] = True
+        if not made_any:
+            break
+        changed = new_changed
+    return True

@@ -12,19 +12,25 @@ Lo), and never on a boundary node:
   merge at their midpoint into one regular (valence-4) node. It is done only
   when the two other nodes are interior and keep at least three quads.
 
-Passes repeat until nothing changes (at most ``max_passes``).
+Passes repeat until nothing changes (at most ``max_passes``). Beyond the
+paper, they alternate with valence-driven edge swaps (``_swap``) and the
+two-move clean-up (``_lookahead``); once those are done, the dislocation
+glide (``_glide``) runs once, and the passes run again on what it leaves.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from ._glide import glide_cleanup
 from ._lookahead import lookahead_cleanup
 from ._repair import pillow
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 from ._swap import swap_edges
 
 __all__ = ["make_up"]
+
+GLIDE_ROUNDS = 2
 
 
 def _valence(quads, n):
@@ -121,6 +127,8 @@ def make_up(
     swaps: bool = True,
     guard: float = _GUARD,
     lookahead: bool = True,
+    glide: bool = True,
+    compiled: bool = False,
 ):
     """Apply node and element elimination until nothing changes.
 
@@ -133,23 +141,32 @@ def make_up(
     quads = np.asarray(quads, dtype=np.int64)
     h = np.asarray(h, dtype=np.float64)
     # swaps can bring two valence-3 nodes opposite in a quad, which element
-    # elimination then collapses, so the three operations alternate
-    for _ in range(max_passes):
-        changed = False
+    # elimination then collapses, so the three operations alternate; the
+    # glide (the costly search) runs once they are done, and they run again
+    # on what it leaves
+    for rnd in range(GLIDE_ROUNDS):
         for _ in range(max_passes):
-            n = len(P)
-            quads, c1 = _eliminate_nodes(P, quads, fixed, n)
-            P, quads, c2 = _eliminate_elements(P, quads, fixed, n)
-            if not (c1 or c2):
+            changed = False
+            for _ in range(max_passes):
+                n = len(P)
+                quads, c1 = _eliminate_nodes(P, quads, fixed, n)
+                P, quads, c2 = _eliminate_elements(P, quads, fixed, n)
+                if not (c1 or c2):
+                    break
+                changed = True
+            if not swaps:
                 break
-            changed = True
-        if not swaps:
+            before = quads
+            quads = swap_edges(P, quads, fixed, guard=guard)
+            if lookahead:
+                P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
+            if not changed and np.array_equal(before, quads):
+                break
+        if rnd == GLIDE_ROUNDS - 1 or not (swaps and glide):
             break
         before = quads
-        quads = swap_edges(P, quads, fixed, guard=guard)
-        if lookahead:
-            P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
-        if not changed and np.array_equal(before, quads):
+        quads = glide_cleanup(P, quads, fixed, guard=guard, compiled=compiled)
+        if np.array_equal(before, quads):
             break
     bad = np.flatnonzero(_bad_fixed_corners(P, quads, fixed, guard))
     if len(bad):

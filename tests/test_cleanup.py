@@ -1,4 +1,4 @@
-"""The two-move topological clean-up (``_lookahead``) and the make-up around it."""
+"""The topological clean-ups beyond the paper (``_lookahead``, ``_glide``) and the make-up."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from domains import CATALOGUE
 
 import cadquad
 from cadquad._geometry import discretize_domain, parse_geometry
+from cadquad._glide import glide_cleanup
 from cadquad._lookahead import lookahead_cleanup
 from cadquad._makeup import make_up
 from cadquad._sizes import as_size_function
@@ -15,8 +16,8 @@ from cadquad._split import SplitOptions, split_loops
 from cadquad._swap import ideal_valence
 
 
-def _made_up(name):
-    """A catalogue domain split and made up without the look-ahead pass."""
+def _made_up(name, lookahead=False):
+    """A catalogue domain split and made up without the glide (and the look-ahead)."""
     d = CATALOGUE[name]
     poly = parse_geometry(d.geometry)[0]
     sf = as_size_function(d.size)
@@ -24,7 +25,7 @@ def _made_up(name):
     P, Q, h = split_loops(dom.loops, sf, SplitOptions(), compiled=False)
     fixed = np.zeros(len(P), dtype=bool)
     fixed[: sum(len(lp) for lp in dom.loops)] = True
-    P, Q, h, fixed = make_up(P, Q, h, fixed, lookahead=False)
+    P, Q, h, fixed = make_up(P, Q, h, fixed, lookahead=lookahead, glide=False)
     return P, Q, fixed
 
 
@@ -67,7 +68,59 @@ def test_lookahead_finds_two_move_gains_the_greedy_swaps_miss():
 
 def test_lookahead_lowers_irregular_nodes_on_a_graded_domain():
     d = CATALOGUE["rail_coarse"]
-    off = cadquad.quality(cadquad.mesh(d.geometry, size=d.size, lookahead=False))
-    on = cadquad.quality(cadquad.mesh(d.geometry, size=d.size))
+    off = cadquad.quality(cadquad.mesh(d.geometry, size=d.size, lookahead=False, glide=False))
+    on = cadquad.quality(cadquad.mesh(d.geometry, size=d.size, glide=False))
     assert on.irregular_fraction < off.irregular_fraction
     assert on.sj_min > 0.3
+
+
+def _interior_irregular(P, Q, fixed):
+    val = np.bincount(Q.ravel(), minlength=len(P))
+    return int(((val != 4) & ~fixed & (val > 0)).sum())
+
+
+def _boundary_edges(Q):
+    e = np.sort(np.concatenate([Q[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    u, counts = np.unique(e, axis=0, return_counts=True)
+    return {tuple(x) for x in u[counts == 1].tolist()}
+
+
+@pytest.mark.parametrize(
+    "name", ["rail_coarse", "coastline_coarse", "rotated_squares_graded_coarse", "gear_coarse"]
+)
+def test_glide_never_raises_the_valence_cost_and_keeps_a_conforming_tiling(name):
+    P, Q, fixed = _made_up(name, lookahead=True)
+    Q2 = glide_cleanup(P, Q, fixed)
+    assert _cost(P, Q2, fixed) <= _cost(P, Q, fixed)
+    old = {tuple(sorted(q)) for q in Q.tolist()}
+    new = np.array([tuple(sorted(q)) not in old for q in Q2.tolist()])
+    assert np.all(_areas(P, Q2)[new] > 0)
+    assert np.isclose(_areas(P, Q2).sum(), _areas(P, Q).sum(), rtol=1e-12)
+    assert _edge_uses(Q2).max() <= 2
+    assert _boundary_edges(Q2) == _boundary_edges(Q)  # the same boundary, edge for edge
+
+
+def test_glide_removes_pairs_the_two_move_clean_up_leaves():
+    """On the rail, every pair the look-ahead could remove is gone; the glide halves the rest.
+
+    Measured: 86 irregular interior nodes after the look-ahead, 43 after the glide.
+    """
+    P, Q, fixed = _made_up("rail", lookahead=True)
+    Q2 = glide_cleanup(P, Q, fixed)
+    before, after = _interior_irregular(P, Q, fixed), _interior_irregular(P, Q2, fixed)
+    assert after < 0.7 * before, (before, after)
+    # chains, not single swaps: some quads changed that touch no node irregular before
+    val = np.bincount(Q.ravel(), minlength=len(P))
+    irregular = (val != 4) & ~fixed
+    changed = (Q2 != Q).any(1)
+    assert (changed & ~irregular[Q2].any(1) & ~irregular[Q].any(1)).any()
+
+
+def test_glide_brings_the_rail_under_a_tenth_irregular_and_keeps_it_sound():
+    """Issue 2's targets on the rail, where columns must fan out through the head's walls."""
+    d = CATALOGUE["rail"]
+    off = cadquad.quality(cadquad.mesh(d.geometry, size=d.size, glide=False))
+    on = cadquad.quality(cadquad.mesh(d.geometry, size=d.size))
+    assert on.irregular_fraction <= 0.10 < off.irregular_fraction
+    assert on.sj_min >= 0.5 and on.sj_mean >= 0.9
+    assert on.size_in_range >= 0.9

@@ -226,22 +226,31 @@ def _mirror_fraction(mesh, h):
     return best
 
 
-@pytest.mark.parametrize("lookahead, at_least", [(False, 0.95), (True, 0.9)])
-def test_rotated_squares_uniform_is_nearly_symmetric(lookahead, at_least):
+@pytest.mark.parametrize(
+    "options, at_least",
+    [
+        ({"lookahead": False, "glide": False, "retry_weights": ()}, 0.95),
+        ({"glide": False}, 0.9),
+        ({}, 0.8),
+    ],
+)
+def test_rotated_squares_uniform_is_nearly_symmetric(options, at_least):
     """The paper (Fig. 8a): a symmetric domain with uniform size gives a symmetric mesh.
 
     cadquad's bridge to the hole and the Gauss-Seidel smoothing break exact
     symmetry; with the paper's make-up we require that nearly every node has
     a mirror image within a tenth of an element about one of the domain's
-    symmetry axes. The two-move clean-up (on by default) acts on the small
-    asymmetries the splitter leaves and makes a few more (measured: 96 % of
-    nodes mirrored without it, 93 % with it).
+    symmetry axes. The clean-ups beyond the paper act on the small
+    asymmetries the splitter leaves and make more (measured: 96.3 % of nodes
+    mirrored with the paper's make-up, 93.4 % with the two-move clean-up,
+    84.1 % with the glide too, which takes the irregular nodes from 4.3 % to
+    3.1 %). Mirror-image pairs glide alike (``_glide``'s tie-breaks): the
+    rail example's foot stays fully symmetric.
     """
     outer = box(0, 0, 1, 1)
     inner = affinity.rotate(box(0.3, 0.3, 0.7, 0.7), 45)
     h = 0.02
-    paper = {} if lookahead else {"retry_weights": ()}
-    mesh = cadquad.mesh(outer.difference(inner), size=h, lookahead=lookahead, **paper)
+    mesh = cadquad.mesh(outer.difference(inner), size=h, **options)
     assert _mirror_fraction(mesh, h) > at_least
 
 

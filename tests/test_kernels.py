@@ -7,6 +7,7 @@ import pytest
 from domains import CATALOGUE
 
 from cadquad._geometry import discretize_domain, parse_geometry
+from cadquad._glide import glide_cleanup
 from cadquad._kernels import get_kernels
 from cadquad._makeup import make_up
 from cadquad._sizes import as_size_function
@@ -52,6 +53,21 @@ def test_smooth_kernel_matches_reference(name):
     a = smooth_points(P, Q, fixed, h, size=sf, compiled=False)
     b = smooth_points(P, Q, fixed, h, size=sf, compiled=True)
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", NAMES + ["rail", "gear"])
+def test_glide_kernel_matches_reference(name):
+    """The numba glide makes the same swaps as the reference, and some swaps at all."""
+    loops, sf = _loops(name)
+    P, Q, h = split_loops(loops, sf)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[: sum(len(lp) for lp in loops)] = True
+    P, Q, h, fixed = make_up(P, Q, h, fixed, glide=False)
+    a = glide_cleanup(P, Q, fixed, compiled=False)
+    b = glide_cleanup(P, Q, fixed, compiled=True)
+    np.testing.assert_array_equal(a, b)
+    if name in ("rail", "gear"):
+        assert (a != Q).any()  # the graded faces do glide
 
 
 def _grid_with_a_node_at_the_barrier():
