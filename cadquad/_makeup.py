@@ -30,8 +30,6 @@ from ._swap import swap_edges
 
 __all__ = ["make_up"]
 
-GLIDE_ROUNDS = 2
-
 
 def _valence(quads, n):
     return np.bincount(quads.ravel(), minlength=n)
@@ -142,9 +140,11 @@ def make_up(
     h = np.asarray(h, dtype=np.float64)
     # swaps can bring two valence-3 nodes opposite in a quad, which element
     # elimination then collapses, so the three operations alternate; the
-    # glide (the costly search) runs once they are done, and they run again
-    # on what it leaves
-    for rnd in range(GLIDE_ROUNDS):
+    # glide runs once they are done; then elimination and swaps run again
+    # around the quads it changed (the look-ahead there finds nothing more on
+    # the benchmark faces, and costs a quarter of the make-up on the gear)
+    near = None
+    for rnd in range(2):
         for _ in range(max_passes):
             changed = False
             for _ in range(max_passes):
@@ -157,17 +157,21 @@ def make_up(
             if not swaps:
                 break
             before = quads
-            quads = swap_edges(P, quads, fixed, guard=guard)
-            if lookahead:
+            quads = swap_edges(P, quads, fixed, guard=guard, near=near)
+            if lookahead and near is None:
                 P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
             if not changed and np.array_equal(before, quads):
                 break
-        if rnd == GLIDE_ROUNDS - 1 or not (swaps and glide):
+        if rnd or not (swaps and glide):
             break
         before = quads
         quads = glide_cleanup(P, quads, fixed, guard=guard, compiled=compiled)
-        if np.array_equal(before, quads):
+        moved = (quads != before).any(1)
+        if not moved.any():
             break
+        near = np.zeros(len(P), dtype=bool)
+        near[quads[moved].ravel()] = True
+        near[before[moved].ravel()] = True
     bad = np.flatnonzero(_bad_fixed_corners(P, quads, fixed, guard))
     if len(bad):
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)

@@ -50,8 +50,12 @@ def _quad_ok(P, q, fixed, guard):
     return not (bad & fixed[q]).any()
 
 
-def swap_edges(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD):
-    """Swap interior edges while the valence deviation drops; returns new quads."""
+def swap_edges(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD, near=None):
+    """Swap interior edges while the valence deviation drops; returns new quads.
+
+    ``near`` (a mask of nodes), if given, limits the swaps to edges with an
+    end in it.
+    """
     quads = np.array(quads, dtype=np.int64, copy=True)
     ideal = ideal_valence(P, quads, fixed)
     for _ in range(max_passes):
@@ -67,7 +71,10 @@ def swap_edges(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD):
         pairs = np.column_stack([order[first], order[first + 1]])  # two half-edges
         ea = e[pairs[:, 0]]
         # only edges with an over-full end can gain
-        cand = np.flatnonzero((dev[ea[:, 0]] > 0) | (dev[ea[:, 1]] > 0))
+        over = (dev[ea[:, 0]] > 0) | (dev[ea[:, 1]] > 0)
+        if near is not None:
+            over &= near[ea[:, 0]] | near[ea[:, 1]]
+        cand = np.flatnonzero(over)
         if not len(cand):
             break
         touched = np.zeros(len(quads), dtype=bool)
