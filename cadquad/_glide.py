@@ -49,10 +49,10 @@ __all__ = ["glide_cleanup"]
 
 #: longest chain of swaps a pair is carried along. Longer chains bend columns
 #: over longer paths and stretch their quads: on the adaptive example's first
-#: cycle, 8 swaps keep corr(log edge, log h) at 0.909 (0.913 without glide)
-#: and halve the irregular nodes (15.0 % to 8.0 %); 10 or more reach 7.0 % but
-#: drop it to 0.895. The six benchmark faces are the same at 8 as at 12, but
-#: for the gear (6.3 % against 6.0 %).
+#: cycle, 8 swaps take the irregular nodes from 15.0 % to 7.5 % with
+#: corr(log edge, log h) 0.920 (0.913 without the glide); 10 or more reach
+#: 6.5 % at 0.906. The six benchmark faces are the same at 8 as at 16, but for
+#: the gear (6.2 % against 5.8 %).
 MAX_STEPS = 8
 
 
