@@ -1,8 +1,9 @@
-"""Compiled kernels of the splitter (optional: used when numba is installed).
+"""Compiled kernels (optional: used when numba is installed).
 
-Each kernel is a line-by-line transcription of the numpy reference in
-``_split.py`` — same formulas, same evaluation order, same candidate order —
-so both give the same mesh; ``tests/test_kernels.py`` checks it. numba is
+Each kernel is a line-by-line transcription of its reference in
+``_split.py``, ``_smooth.py`` or ``_glide.py`` (same formulas, same
+evaluation order, same candidate order), so both give the same mesh;
+``tests/test_kernels.py`` checks it. numba is
 imported (and the kernels compiled, or loaded from numba's on-disk cache) on
 the first mesh, never at ``import cadquad``. ``CADQUAD_NO_NUMBA=1`` forces
 the reference implementation.

@@ -1,4 +1,4 @@
-"""numba transcriptions of the splitter's hot loops (see ``_kernels``)."""
+"""numba transcriptions of the hot loops: splitter, smoother, glide (see ``_kernels``)."""
 
 from __future__ import annotations
 
