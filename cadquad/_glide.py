@@ -27,6 +27,14 @@ obey the same guards as everywhere in make-up (positive area, no flat,
 reflex or cusp corner at a fixed node); the sheared quads a chain leaves are
 for the smoother to even out.
 
+What the plain glide leaves includes *double* dislocations: a 3 and a 5 two
+elements apart, which no cost-free swap moves. For each defect with no
+opposite neighbour, each swap around it that costs 2 is tried as a split,
+then the defects it leaves glide (the one with the shortest chain first),
+until the sum of all gains is negative (``_split_chain``); the shortest such
+sequence is kept. On the rail this removes 10 more irregular nodes (51 to 41
+before smoothing).
+
 A pass finds the chain of every irregular node on the same mesh, then makes
 them shortest first (ties by node), each only if its quads are still as
 they were and the sum of its swaps' gains, taken anew, is still negative.
@@ -48,20 +56,23 @@ from ._swap import ideal_valence
 __all__ = ["glide_cleanup"]
 
 #: longest chain of swaps a pair is carried along. Longer chains bend columns
-#: over longer paths and stretch their quads: on the adaptive example's first
-#: cycle, 8 swaps take the irregular nodes from 15.0 % to 7.5 % with
-#: corr(log edge, log h) 0.920 (0.913 without the glide); 10 or more reach
-#: 6.5 % at 0.906. The six benchmark faces are the same at 8 as at 16, but for
-#: the gear (6.2 % against 5.8 %).
+#: over longer paths and stretch their quads. With the plain glide alone, on
+#: the adaptive example's first cycle, 8 swaps took the irregular nodes from
+#: 15.0 % to 7.5 % at corr(log edge, log h) 0.920 (0.913 without the glide),
+#: 10 or more to 6.5 % at 0.906; the six benchmark faces were the same at 8 as
+#: at 16 but for the gear (6.2 % against 5.8 %). With the split chains, 8 and
+#: 12 give the same on that cycle (7.7 %, 0.920).
 MAX_STEPS = 8
+#: passes of split chains (``_split_chain``) after the plain glide
+SPLIT_PASSES = 2
 
 
 def _defects(t: _Topo, nodes) -> list:
     return sorted(v for v in nodes if t.d[v] != 0 and not t.fix[v])
 
 
-def _swaps_around(t: _Topo, nodes):
-    """``(gain, move)`` for the swaps of the quads around ``nodes`` that gain or cost nothing.
+def _swaps_around(t: _Topo, nodes, most: int = 0):
+    """``(gain, move)`` for the swaps of the quads around ``nodes`` with gain at most ``most``.
 
     Same moves as ``_Topo.swaps_of``, but a swap's gain is known from four
     deviations before its quads are built, and most swaps cost something.
@@ -76,8 +87,8 @@ def _swaps_around(t: _Topo, nodes):
         q = quads[k]
         for i in range(4):
             a, b = q[i], q[(i + 1) % 4]
-            if D[a] + D[b] < 0:
-                continue  # gain = 4 - 2(Da + Db) + 2(Dc + Dd) > 0 whenever Dc, Dd >= -1
+            if D[a] + D[b] < -(most // 2):
+                continue  # gain = 4 - 2(Da + Db) + 2(Dc + Dd) > most whenever Dc, Dd >= -1
             other = (inc[a] & inc[b]) - {k}
             if len(other) != 1:
                 continue
@@ -96,7 +107,7 @@ def _swaps_around(t: _Topo, nodes):
             base = 4 - 2 * (D[a] + D[b])
             for s in (1, 2):
                 g = base + 2 * (D[hexa[s]] + D[hexa[s + 3]])
-                if g <= 0:
+                if g <= most:
                     u = hexa[s:] + hexa[:s]
                     qa, qb = [u[0], u[1], u[2], u[3]], [u[3], u[4], u[5], u[0]]
                     yield g, (k, k2, qa, qb, (a, b), (hexa[s], hexa[s + 3]))
@@ -211,6 +222,64 @@ def _best_chain(t: _Topo, pair: tuple, limit: int, visited: set):
     return best
 
 
+def _split_chain(t: _Topo, v: int, limit: int):
+    """A swap that costs 2 around ``v``, then chains from the defects it leaves; or None.
+
+    For a 3 and a 5 two elements apart (a double dislocation: no swap moves
+    it at no cost), the swap splits it into two 3-5 pairs, which may then
+    glide out one by one. Kept if the sum of all the gains is negative; the
+    shortest such sequence (then the shortest new diagonals) is returned.
+    """
+    best, best_key = None, None
+    for g1, mv in list(_swaps_around(t, [v], most=2)):
+        if g1 != 2:
+            continue
+        old = (t.quads[mv[0]], t.quads[mv[1]])
+        done = t.apply("s", mv)
+        if done is None:
+            continue
+        undos, moves, total = [done[1]], [(mv, old)], g1
+        hexagon = sorted(_hexagon(mv))
+        while total >= 0:
+            # of the defects the split left, the one whose chain is shortest
+            # glides first (not the lowest node: mirror images must agree)
+            chain, key = None, None
+            for w in hexagon:
+                if t.fix[w] or t.d[w] == 0 or not t.complete(w):
+                    continue
+                c = _best_chain(t, _pair(t, w), limit, set())
+                if c is not None:
+                    k = (len(c), sum(_diagonal(t, m) for m, _ in c))
+                    if key is None or k < key:
+                        chain, key = c, k
+            if chain is None:
+                break
+            for m, o in chain:  # found on this very mesh, so each swap is made
+                total += t.swap_gain(m)
+                undos.append(t.apply("s", m)[1])
+                moves.append((m, o))
+        for u in reversed(undos):
+            u()
+        if total < 0:
+            diag = 0.0
+            for m, _ in moves:
+                diag += _diagonal(t, m)
+            key = (len(moves), diag)
+            if best is None or key < best_key:
+                best, best_key = moves, key
+    return best
+
+
+def _make_found(t: _Topo, found) -> set:
+    """Make the chains found on one mesh, shortest first; returns the nodes they touched."""
+    found.sort(key=lambda f: (f[0], f[1]))
+    used: set = set()
+    for _, _, moves in found:
+        if _replay(t, moves):
+            used.update(*(_hexagon(mv) for mv, _ in moves))
+    return used
+
+
 def _replay(t: _Topo, moves) -> bool:
     """Make a chain found earlier if its quads are as they were and it still gains.
 
@@ -264,7 +333,7 @@ def glide_cleanup(
         xy = np.ascontiguousarray(P[:, :2])
         cg = float(np.cos(guard))
         fix = np.asarray(fixed, dtype=bool)
-        if kernels.glide(out, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
+        if kernels.glide(out, inpatch, xy, fix, ideal, cg, max_steps, max_passes, SPLIT_PASSES):
             return out
     t = _Topo(P, quads, fixed, guard, patch, ideal)
     failed: dict = {}  # node -> nodes its failed search visited
@@ -289,15 +358,21 @@ def glide_cleanup(
                 searched[pair] = None
                 failed.pop(v, None)
                 found.append((len(moves), v, moves))
-        found.sort(key=lambda f: (f[0], f[1]))
-        used: set = set()
-        for _, _, moves in found:
-            if not _replay(t, moves):
-                continue
-            used.update(*(_hexagon(mv) for mv, _ in moves))
+        used = _make_found(t, found)
         if not used:
             break
         changed = used
+    # what the plain glide leaves: double dislocations, split by a costly swap
+    for _ in range(SPLIT_PASSES):
+        found = []
+        for v in sorted(t.inc):
+            if t.fix[v] or t.d[v] == 0 or not t.complete(v) or len(_pair(t, v)) > 1:
+                continue  # a node with an opposite neighbour is in a plain pair
+            moves = _split_chain(t, v, max_steps)
+            if moves is not None:
+                found.append((len(moves), v, moves))
+        if not _make_found(t, found):
+            break
     out = quads.copy()
     for k, g in enumerate(t.gid):
         out[g] = t.quads[k]

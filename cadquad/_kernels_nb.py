@@ -582,7 +582,7 @@ def _g_gain(d, mv):
 
 
 @nb.njit(cache=True)
-def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains):
+def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains, gmax):
     """Reference: ``_glide._swaps_around``; fills ``out``/``gains``, returns the count."""
     m = 0
     for i in range(nn):
@@ -603,7 +603,7 @@ def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains):
         for i in range(4):
             a = quads[k, i]
             b = quads[k, (i + 1) % 4]
-            if d[a] + d[b] < 0:
+            if d[a] + d[b] < -(gmax // 2):
                 continue
             k2 = -1
             count = 0
@@ -648,7 +648,7 @@ def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains):
             base = 4 - 2 * (d[a] + d[b])
             for sdiag in (1, 2):
                 g = base + 2 * (d[hexa[sdiag]] + d[hexa[sdiag + 3]])
-                if g <= 0:
+                if g <= gmax:
                     if n == out.shape[0]:
                         return -1
                     out[n, 0] = k
@@ -744,7 +744,9 @@ def _g_undo(quads, inc, cnt, d, val, log, nlog):
 
 
 @nb.njit(cache=True)
-def _g_chain(quads, inc, cnt, d, val, xy, fix, cg, first, sx, sy, most, mark, stamp, vis, rec):
+def _g_chain(
+    quads, inc, cnt, d, val, xy, fix, cg, first, sx, sy, most, mark, stamp, vis, rec, work
+):
     """Reference: ``_glide._chain``. Returns ``(moves in rec or -1, ok)``; the mesh is restored."""
     log = np.empty((2 * most + 4, 5), dtype=np.int64)
     nlog = 0
@@ -763,15 +765,10 @@ def _g_chain(quads, inc, cnt, d, val, xy, fix, cg, first, sx, sy, most, mark, st
     nseen_len[0] = ncur
     nseen = 1
     reach = 0.0
-    cap = 64 * int(cnt.max() + 1)
-    out = np.empty((cap, _MV), dtype=np.int64)
-    gains = np.empty(cap, dtype=np.int64)
-    step_c = np.empty(cap, dtype=np.int64)
-    step_d = np.empty(cap)
-    step_g = np.empty(cap)
+    out, gains, step_c, step_d, step_g = work
     new = np.empty(6, dtype=np.int64)
     while ok and ncur > 0 and nrec < most:
-        n = _g_swaps(quads, inc, cnt, d, cur, ncur, out, gains)
+        n = _g_swaps(quads, inc, cnt, d, cur, ncur, out, gains, 0)
         if n < 0:
             ok = False
             break
@@ -897,7 +894,255 @@ def _g_replay(quads, inc, cnt, d, val, xy, fix, cg, rec):
 
 
 @nb.njit(cache=True)
-def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
+def _g_pair(quads, inc, cnt, d, fix, v, buf):
+    """Reference: ``_glide._pair``: sorted, as a new array."""
+    npair = 1
+    buf[0] = v
+    for s in range(cnt[v]):
+        k = inc[v, s]
+        for i in range(4):
+            w = quads[k, i]
+            if not fix[w] and d[w] == -d[v]:
+                dup = False
+                for j in range(npair):
+                    if buf[j] == w:
+                        dup = True
+                        break
+                if not dup:
+                    buf[npair] = w
+                    npair += 1
+    return np.sort(buf[:npair])
+
+
+@nb.njit(cache=True)
+def _g_best_chain(
+    quads, inc, cnt, d, val, xy, fix, cg, pr, max_steps, mark, stamp, vis, rec, best, work
+):
+    """Reference: ``_glide._best_chain``. Returns ``(moves in best or -1, ok)``."""
+    npair = len(pr)
+    sx = 0.0
+    sy = 0.0
+    for i in range(npair):
+        sx += xy[pr[i], 0]
+        sy += xy[pr[i], 1]
+    sx = sx / npair
+    sy = sy / npair
+    cap = 8 * npair * inc.shape[1]
+    firsts = np.empty((cap, _MV), dtype=np.int64)
+    fg = np.empty(cap, dtype=np.int64)
+    n = _g_swaps(quads, inc, cnt, d, pr, npair, firsts, fg, 0)
+    if n < 0:
+        return -1, False
+    got = -1
+    best_diag = 0.0
+    for c in range(n):
+        if fg[c] != 0:
+            continue
+        most = max_steps if got < 0 else got
+        m, ok = _g_chain(
+            quads,
+            inc,
+            cnt,
+            d,
+            val,
+            xy,
+            fix,
+            cg,
+            firsts[c],
+            sx,
+            sy,
+            most,
+            mark,
+            stamp,
+            vis,
+            rec,
+            work,
+        )
+        if not ok:
+            return -1, False
+        if m >= 0:
+            diag = 0.0
+            for r in range(m):
+                diag += _g_diagonal(xy, rec[r])
+            if got < 0 or m < got or (m == got and diag < best_diag):
+                got = m
+                best_diag = diag
+                best[:m] = rec[:m]
+    return got, True
+
+
+@nb.njit(cache=True)
+def _g_split_chain(quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, stamp, out, work):
+    """Reference: ``_glide._split_chain``. Returns ``(moves in out or -1, ok)``."""
+    cap = 8 * inc.shape[1]
+    firsts = np.empty((cap, _MV), dtype=np.int64)
+    fg = np.empty(cap, dtype=np.int64)
+    one = np.empty(1, dtype=np.int64)
+    one[0] = v
+    n = _g_swaps(quads, inc, cnt, d, one, 1, firsts, fg, 2)
+    if n < 0:
+        return -1, False
+    rec = np.empty((max_steps + 2, _REC), dtype=np.int64)
+    chain = np.empty_like(rec)
+    trial = np.empty_like(rec)
+    moves = np.empty((out.shape[0], _REC), dtype=np.int64)
+    log = np.empty((2 * out.shape[0] + 2, 5), dtype=np.int64)
+    buf = np.empty(cap, dtype=np.int64)
+    hexa = np.empty(6, dtype=np.int64)
+    vis = [np.int64(0)]
+    vis.pop()
+    got = -1
+    best_diag = 0.0
+    ok = True
+    for c in range(n):
+        if fg[c] != 2:
+            continue
+        mv = firsts[c]
+        if not _g_swap_ok(xy, fix, mv, cg):
+            continue
+        nlog = 0
+        nm = 0
+        total = fg[c]
+        for x in range(_MV):
+            moves[nm, x] = mv[x]
+        k = mv[0]
+        k2 = mv[1]
+        for x in range(4):
+            moves[nm, _MV + x] = quads[k, x]
+            moves[nm, _MV + 4 + x] = quads[k2, x]
+            log[nlog, 1 + x] = quads[k, x]
+            log[nlog + 1, 1 + x] = quads[k2, x]
+        log[nlog, 0] = k
+        log[nlog + 1, 0] = k2
+        nlog += 2
+        nm += 1
+        ok = _g_set(quads, inc, cnt, d, val, k, mv[2], mv[3], mv[4], mv[5]) and ok
+        ok = _g_set(quads, inc, cnt, d, val, k2, mv[6], mv[7], mv[8], mv[9]) and ok
+        for x in range(6):
+            hexa[x] = mv[2 + x] if x < 4 else mv[3 + x]
+        hexa.sort()
+        while ok and total >= 0:
+            # of the defects the split left, the one whose chain is shortest glides first
+            m = -1
+            mdiag = 0.0
+            for x in range(6):
+                w = hexa[x]
+                if fix[w] or d[w] == 0 or cnt[w] != val[w]:
+                    continue
+                pr = _g_pair(quads, inc, cnt, d, fix, w, buf)
+                mc, good = _g_best_chain(
+                    quads,
+                    inc,
+                    cnt,
+                    d,
+                    val,
+                    xy,
+                    fix,
+                    cg,
+                    pr,
+                    max_steps,
+                    mark,
+                    stamp,
+                    vis,
+                    rec,
+                    trial,
+                    work,
+                )
+                ok = ok and good
+                if mc < 0:
+                    continue
+                diag = 0.0
+                for r in range(mc):
+                    diag += _g_diagonal(xy, trial[r])
+                if m < 0 or mc < m or (mc == m and diag < mdiag):
+                    m = mc
+                    mdiag = diag
+                    chain[:mc] = trial[:mc]
+            if m < 0 or not ok:
+                break
+            if nm + m > moves.shape[0]:
+                ok = False
+                break
+            for r in range(m):
+                total += _g_gain(d, chain[r])
+                kk = chain[r, 0]
+                kk2 = chain[r, 1]
+                for y in range(4):
+                    log[nlog, 1 + y] = quads[kk, y]
+                    log[nlog + 1, 1 + y] = quads[kk2, y]
+                log[nlog, 0] = kk
+                log[nlog + 1, 0] = kk2
+                nlog += 2
+                ok = (
+                    _g_set(
+                        quads,
+                        inc,
+                        cnt,
+                        d,
+                        val,
+                        kk,
+                        chain[r, 2],
+                        chain[r, 3],
+                        chain[r, 4],
+                        chain[r, 5],
+                    )
+                    and ok
+                )
+                ok = (
+                    _g_set(
+                        quads,
+                        inc,
+                        cnt,
+                        d,
+                        val,
+                        kk2,
+                        chain[r, 6],
+                        chain[r, 7],
+                        chain[r, 8],
+                        chain[r, 9],
+                    )
+                    and ok
+                )
+                moves[nm] = chain[r]
+                nm += 1
+        _g_undo(quads, inc, cnt, d, val, log, nlog)
+        if not ok:
+            return -1, False
+        if total < 0:
+            diag = 0.0
+            for r in range(nm):
+                diag += _g_diagonal(xy, moves[r])
+            if got < 0 or nm < got or (nm == got and diag < best_diag):
+                got = nm
+                best_diag = diag
+                out[:nm] = moves[:nm]
+    return got, ok
+
+
+@nb.njit(cache=True)
+def _g_make_found(quads, inc, cnt, d, val, xy, fix, cg, found_v, found_n, found_rec, changed):
+    """Reference: ``_glide._make_found``; marks the touched nodes in ``changed``."""
+    N = xy.shape[0]
+    nf = len(found_v)
+    keys = np.empty(nf, dtype=np.int64)
+    for i in range(nf):
+        keys[i] = found_n[i] * N + found_v[i]
+    made_any = False
+    for i in np.argsort(keys):
+        r = found_rec[i]
+        made, ok = _g_replay(quads, inc, cnt, d, val, xy, fix, cg, r)
+        if not ok:
+            return False, False
+        if made:
+            made_any = True
+            for m in range(len(r)):
+                for x in range(6):
+                    changed[r[m, 2 + x] if x < 4 else r[m, 3 + x]] = True
+    return made_any, True
+
+
+@nb.njit(cache=True)
+def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes, split_passes):
     """Reference: ``_glide.glide_cleanup`` on ``quads`` (changed in place).
 
     Returns False if a node outgrew its incidence slots (the caller then
@@ -931,10 +1176,17 @@ def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
     stamp = 0
     rec = np.empty((max_steps + 2, _REC), dtype=np.int64)
     best = np.empty_like(rec)
-    cap = 64 * int(cnt.max() + 1)
-    out = np.empty((cap, _MV), dtype=np.int64)
-    gains = np.empty(cap, dtype=np.int64)
-    pair = np.empty(cap, dtype=np.int64)
+    pair = np.empty(64 * int(cnt.max() + 1), dtype=np.int64)
+    # the work arrays of a chain step: at most 6 defects, each in at most
+    # inc.shape[1] quads of 4 edges and 2 diagonals
+    cap = 48 * inc.shape[1]
+    work = (
+        np.empty((cap, _MV), dtype=np.int64),
+        np.empty(cap, dtype=np.int64),
+        np.empty(cap, dtype=np.int64),
+        np.empty(cap),
+        np.empty(cap),
+    )
     # the pairs searched in a pass, listed under each of their nodes
     head = np.full(N, -1, dtype=np.int64)
     head_pass = np.full(N, -1, dtype=np.int64)
@@ -964,23 +1216,8 @@ def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
                         break
                 if not touched:
                     continue
-            # the pair: v and the free nodes of its quads of opposite deviation
-            npair = 1
-            pair[0] = v
-            for s in range(cnt[v]):
-                k = inc[v, s]
-                for i in range(4):
-                    w = quads[k, i]
-                    if not fix[w] and d[w] == -d[v]:
-                        dup = False
-                        for j in range(npair):
-                            if pair[j] == w:
-                                dup = True
-                                break
-                        if not dup:
-                            pair[npair] = w
-                            npair += 1
-            pr = np.sort(pair[:npair])
+            pr = _g_pair(quads, inc, cnt, d, fix, v, pair)
+            npair = len(pr)
             hit = -1
             if head_pass[v] == p:
                 e = head[v]
@@ -997,52 +1234,26 @@ def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
                 continue
             stamp += 1
             start = len(vis)
-            sx = 0.0
-            sy = 0.0
-            for i in range(npair):
-                sx += xy[pr[i], 0]
-                sy += xy[pr[i], 1]
-            sx = sx / npair
-            sy = sy / npair
-            n = _g_swaps(quads, inc, cnt, d, pr, npair, out, gains)
-            if n < 0:
+            got, ok = _g_best_chain(
+                quads,
+                inc,
+                cnt,
+                d,
+                val,
+                xy,
+                fix,
+                cg,
+                pr,
+                max_steps,
+                mark,
+                stamp,
+                vis,
+                rec,
+                best,
+                work,
+            )
+            if not ok:
                 return False
-            firsts = out[:n].copy()
-            fg = gains[:n].copy()
-            got = -1
-            best_diag = 0.0
-            for c in range(n):
-                if fg[c] != 0:
-                    continue
-                most = max_steps if got < 0 else got
-                m, ok = _g_chain(
-                    quads,
-                    inc,
-                    cnt,
-                    d,
-                    val,
-                    xy,
-                    fix,
-                    cg,
-                    firsts[c],
-                    sx,
-                    sy,
-                    most,
-                    mark,
-                    stamp,
-                    vis,
-                    rec,
-                )
-                if not ok:
-                    return False
-                if m >= 0:
-                    diag = 0.0
-                    for r in range(m):
-                        diag += _g_diagonal(xy, rec[r])
-                    if got < 0 or m < got or (m == got and diag < best_diag):
-                        got = m
-                        best_diag = diag
-                        best[:m] = rec[:m]
             if got < 0:
                 res_off = start
                 res_len = len(vis) - start
@@ -1066,23 +1277,45 @@ def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes):
                 e_len.append(res_len)
                 e_next.append(head[w])
                 head[w] = len(e_pair) - 1
-        nf = len(found_v)
-        keys = np.empty(nf, dtype=np.int64)
-        for i in range(nf):
-            keys[i] = found_n[i] * N + found_v[i]
         new_changed = np.zeros(N, dtype=np.bool_)
-        made_any = False
-        for i in np.argsort(keys):
-            r = found_rec[i]
-            made, ok = _g_replay(quads, inc, cnt, d, val, xy, fix, cg, r)
-            if not ok:
-                return False
-            if made:
-                made_any = True
-                for m in range(len(r)):
-                    for x in range(6):
-                        new_changed[r[m, 2 + x] if x < 4 else r[m, 3 + x]] = True
+        made_any, ok = _g_make_found(
+            quads, inc, cnt, d, val, xy, fix, cg, found_v, found_n, found_rec, new_changed
+        )
+        if not ok:
+            return False
         if not made_any:
             break
         changed = new_changed
+    # what the plain glide leaves: double dislocations, split by a costly swap
+    split = np.empty((1 + 6 * (max_steps + 2), _REC), dtype=np.int64)
+    for _ in range(split_passes):
+        found_v = [np.int64(0)]
+        found_v.pop()
+        found_n = [np.int64(0)]
+        found_n.pop()
+        found_rec = [rec[:0].copy()]
+        found_rec.pop()
+        for v in order:
+            if fix[v] or d[v] == 0 or cnt[v] != val[v]:
+                continue
+            if len(_g_pair(quads, inc, cnt, d, fix, v, pair)) > 1:
+                continue
+            stamp += 1
+            got, ok = _g_split_chain(
+                quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, stamp, split, work
+            )
+            if not ok:
+                return False
+            if got >= 0:
+                found_v.append(v)
+                found_n.append(got)
+                found_rec.append(split[:got].copy())
+        scratch = np.zeros(N, dtype=np.bool_)
+        made_any, ok = _g_make_found(
+            quads, inc, cnt, d, val, xy, fix, cg, found_v, found_n, found_rec, scratch
+        )
+        if not ok:
+            return False
+        if not made_any:
+            break
     return True

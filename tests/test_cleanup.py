@@ -103,7 +103,7 @@ def test_glide_never_raises_the_valence_cost_and_keeps_a_conforming_tiling(name)
 def test_glide_removes_pairs_the_two_move_clean_up_leaves():
     """On the rail, every pair the look-ahead could remove is gone; the glide halves the rest.
 
-    Measured: 86 irregular interior nodes after the look-ahead, 43 after the glide.
+    Measured: 86 irregular interior nodes after the look-ahead, 41 after the glide.
     """
     P, Q, fixed = _made_up("rail", lookahead=True)
     Q2 = glide_cleanup(P, Q, fixed)
@@ -114,6 +114,24 @@ def test_glide_removes_pairs_the_two_move_clean_up_leaves():
     irregular = (val != 4) & ~fixed
     changed = (Q2 != Q).any(1)
     assert (changed & ~irregular[Q2].any(1) & ~irregular[Q].any(1)).any()
+
+
+def test_split_chains_remove_double_dislocations_the_plain_glide_leaves(monkeypatch):
+    """A 3 and a 5 two elements apart: one swap (cost 2) splits them into two gliding pairs.
+
+    Measured on the rail: 51 irregular interior nodes without the split
+    chains, 41 with them.
+    """
+    import cadquad._glide as glide
+
+    P, Q, fixed = _made_up("rail", lookahead=True)
+    with_split = glide_cleanup(P, Q, fixed)
+    monkeypatch.setattr(glide, "SPLIT_PASSES", 0)
+    plain = glide_cleanup(P, Q, fixed)
+    assert _interior_irregular(P, with_split, fixed) < _interior_irregular(P, plain, fixed)
+    assert _cost(P, with_split, fixed) < _cost(P, plain, fixed)
+    assert _edge_uses(with_split).max() <= 2
+    assert _boundary_edges(with_split) == _boundary_edges(Q)
 
 
 def test_glide_brings_the_rail_under_a_tenth_irregular_and_keeps_it_sound():
