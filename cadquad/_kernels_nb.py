@@ -711,30 +711,44 @@ def _g_hex_defects(d, fix, mv, out):
 
 
 @nb.njit(cache=True)
-def _g_do(quads, inc, cnt, d, val, mv, log, nlog, rec, nrec, mark, stamp, vis):
-    """Make swap ``mv`` (already checked): log the old quads, record it, mark its nodes.
-
-    Returns ``(nlog, nrec, ok)``; ``ok`` is False on incidence overflow.
-    """
+def _g_make(quads, inc, cnt, d, val, mv, log, nlog):
+    """Make swap ``mv``, logging the two quads it replaces; returns ``(nlog, ok)``."""
     k = mv[0]
     k2 = mv[1]
-    for x in range(_MV):
-        rec[nrec, x] = mv[x]
     for x in range(4):
-        rec[nrec, _MV + x] = quads[k, x]
-        rec[nrec, _MV + 4 + x] = quads[k2, x]
         log[nlog, 1 + x] = quads[k, x]
         log[nlog + 1, 1 + x] = quads[k2, x]
     log[nlog, 0] = k
     log[nlog + 1, 0] = k2
     ok = _g_set(quads, inc, cnt, d, val, k, mv[2], mv[3], mv[4], mv[5])
     ok = _g_set(quads, inc, cnt, d, val, k2, mv[6], mv[7], mv[8], mv[9]) and ok
+    return nlog + 2, ok
+
+
+@nb.njit(cache=True)
+def _g_record(quads, mv, rec, n):
+    """Row ``n`` of ``rec``: the move and the two quads it is to replace."""
+    for x in range(_MV):
+        rec[n, x] = mv[x]
+    for x in range(4):
+        rec[n, _MV + x] = quads[mv[0], x]
+        rec[n, _MV + 4 + x] = quads[mv[1], x]
+
+
+@nb.njit(cache=True)
+def _g_do(quads, inc, cnt, d, val, mv, log, nlog, rec, nrec, mark, stamp, vis):
+    """Make swap ``mv`` (already checked): log the old quads, record it, mark its nodes.
+
+    Returns ``(nlog, nrec, ok)``; ``ok`` is False on incidence overflow.
+    """
+    _g_record(quads, mv, rec, nrec)
+    nlog, ok = _g_make(quads, inc, cnt, d, val, mv, log, nlog)
     for x in range(6):
         v = mv[2 + x] if x < 4 else mv[3 + x]
         if mark[v] != stamp:
             mark[v] = stamp
             vis.append(v)
-    return nlog + 2, nrec + 1, ok
+    return nlog, nrec + 1, ok
 
 
 @nb.njit(cache=True)
@@ -879,14 +893,8 @@ def _g_replay(quads, inc, cnt, d, val, xy, fix, cg, rec):
         if not _g_swap_ok(xy, fix, rec[r], cg):
             made = False
             break
-        for x in range(4):
-            log[nlog, 1 + x] = quads[k, x]
-            log[nlog + 1, 1 + x] = quads[k2, x]
-        log[nlog, 0] = k
-        log[nlog + 1, 0] = k2
-        nlog += 2
-        ok = _g_set(quads, inc, cnt, d, val, k, rec[r, 2], rec[r, 3], rec[r, 4], rec[r, 5]) and ok
-        ok = _g_set(quads, inc, cnt, d, val, k2, rec[r, 6], rec[r, 7], rec[r, 8], rec[r, 9]) and ok
+        nlog, good = _g_make(quads, inc, cnt, d, val, rec[r], log, nlog)
+        ok = ok and good
     if made and gain < 0:
         return True, ok
     _g_undo(quads, inc, cnt, d, val, log, nlog)
@@ -1000,24 +1008,11 @@ def _g_split_chain(quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, sta
         mv = firsts[c]
         if not _g_swap_ok(xy, fix, mv, cg):
             continue
-        nlog = 0
-        nm = 0
         total = fg[c]
-        for x in range(_MV):
-            moves[nm, x] = mv[x]
-        k = mv[0]
-        k2 = mv[1]
-        for x in range(4):
-            moves[nm, _MV + x] = quads[k, x]
-            moves[nm, _MV + 4 + x] = quads[k2, x]
-            log[nlog, 1 + x] = quads[k, x]
-            log[nlog + 1, 1 + x] = quads[k2, x]
-        log[nlog, 0] = k
-        log[nlog + 1, 0] = k2
-        nlog += 2
-        nm += 1
-        ok = _g_set(quads, inc, cnt, d, val, k, mv[2], mv[3], mv[4], mv[5]) and ok
-        ok = _g_set(quads, inc, cnt, d, val, k2, mv[6], mv[7], mv[8], mv[9]) and ok
+        _g_record(quads, mv, moves, 0)
+        nm = 1
+        nlog, good = _g_make(quads, inc, cnt, d, val, mv, log, 0)
+        ok = ok and good
         for x in range(6):
             hexa[x] = mv[2 + x] if x < 4 else mv[3 + x]
         hexa.sort()
@@ -1065,44 +1060,8 @@ def _g_split_chain(quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, sta
                 break
             for r in range(m):
                 total += _g_gain(d, chain[r])
-                kk = chain[r, 0]
-                kk2 = chain[r, 1]
-                for y in range(4):
-                    log[nlog, 1 + y] = quads[kk, y]
-                    log[nlog + 1, 1 + y] = quads[kk2, y]
-                log[nlog, 0] = kk
-                log[nlog + 1, 0] = kk2
-                nlog += 2
-                ok = (
-                    _g_set(
-                        quads,
-                        inc,
-                        cnt,
-                        d,
-                        val,
-                        kk,
-                        chain[r, 2],
-                        chain[r, 3],
-                        chain[r, 4],
-                        chain[r, 5],
-                    )
-                    and ok
-                )
-                ok = (
-                    _g_set(
-                        quads,
-                        inc,
-                        cnt,
-                        d,
-                        val,
-                        kk2,
-                        chain[r, 6],
-                        chain[r, 7],
-                        chain[r, 8],
-                        chain[r, 9],
-                    )
-                    and ok
-                )
+                nlog, good = _g_make(quads, inc, cnt, d, val, chain[r], log, nlog)
+                ok = ok and good
                 moves[nm] = chain[r]
                 nm += 1
         _g_undo(quads, inc, cnt, d, val, log, nlog)
