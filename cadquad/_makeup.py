@@ -15,7 +15,8 @@ Lo), and never on a boundary node:
 Passes repeat until nothing changes (at most ``max_passes``). Beyond the
 paper, they alternate with valence-driven edge swaps (``_swap``) and the
 two-move clean-up (``_lookahead``); once those are done, the dislocation
-glide (``_glide``) runs once, and the passes run again on what it leaves.
+glide (``_glide``) runs once, and elimination and swaps run again around
+the quads it changed.
 """
 
 from __future__ import annotations
