@@ -67,10 +67,6 @@ MAX_STEPS = 8
 SPLIT_PASSES = 2
 
 
-def _defects(t: _Topo, nodes) -> list:
-    return sorted(v for v in nodes if t.d[v] != 0 and not t.fix[v])
-
-
 def _swaps_around(t: _Topo, nodes, most: int = 0):
     """``(gain, move)`` for the swaps of the quads around ``nodes`` with gain at most ``most``.
 
@@ -81,9 +77,7 @@ def _swaps_around(t: _Topo, nodes, most: int = 0):
     for v in nodes:
         ks |= t.inc[v]
     D, inc, quads, done = t.d, t.inc, t.quads, set()
-    for k in sorted(ks):
-        if not t.alive[k]:
-            continue
+    for k in sorted(ks):  # the glide collapses nothing: every quad is alive
         q = quads[k]
         for i in range(4):
             a, b = q[i], q[(i + 1) % 4]
@@ -144,9 +138,9 @@ def _chain(t: _Topo, first, start, most: int, visited: set):
         return True
 
     try:
+        cur = _after(t, first)
         if not apply(first):
             return None
-        cur = _defects(t, _hexagon(first))
         seen = {tuple(cur)}
         reach = 0.0
         while cur and len(moves) < most:
@@ -188,6 +182,14 @@ def _diagonal(t: _Topo, mv) -> float:
     return (xc - xd) * (xc - xd) + (yc - yd) * (yc - yd)
 
 
+def _key(t: _Topo, moves) -> tuple:
+    """How chains are ranked: fewer swaps, then shorter new diagonals (summed in order)."""
+    diag = 0.0
+    for m, _ in moves:
+        diag += _diagonal(t, m)
+    return len(moves), diag
+
+
 def _pair(t: _Topo, v: int) -> tuple:
     """``v`` with the free nodes of its quads whose deviation is opposite to its own."""
     ring = {w for k in t.inc[v] for w in t.quads[k]}
@@ -212,13 +214,8 @@ def _best_chain(t: _Topo, pair: tuple, limit: int, visited: set):
         if g != 0:
             continue
         moves = _chain(t, mv, start, limit if best is None else len(best), visited)
-        if moves is not None:
-            diag = 0.0
-            for m, _ in moves:
-                diag += _diagonal(t, m)
-            key = (len(moves), diag)
-            if best is None or key < best_key:
-                best, best_key = moves, key
+        if moves is not None and (best is None or _key(t, moves) < best_key):
+            best, best_key = moves, _key(t, moves)
     return best
 
 
@@ -248,10 +245,8 @@ def _split_chain(t: _Topo, v: int, limit: int):
                 if t.fix[w] or t.d[w] == 0 or not t.complete(w):
                     continue
                 c = _best_chain(t, _pair(t, w), limit, set())
-                if c is not None:
-                    k = (len(c), sum(_diagonal(t, m) for m, _ in c))
-                    if key is None or k < key:
-                        chain, key = c, k
+                if c is not None and (key is None or _key(t, c) < key):
+                    chain, key = c, _key(t, c)
             if chain is None:
                 break
             for m, o in chain:  # found on this very mesh, so each swap is made
@@ -260,13 +255,8 @@ def _split_chain(t: _Topo, v: int, limit: int):
                 moves.append((m, o))
         for u in reversed(undos):
             u()
-        if total < 0:
-            diag = 0.0
-            for m, _ in moves:
-                diag += _diagonal(t, m)
-            key = (len(moves), diag)
-            if best is None or key < best_key:
-                best, best_key = moves, key
+        if total < 0 and (best is None or _key(t, moves) < best_key):
+            best, best_key = moves, _key(t, moves)
     return best
 
 

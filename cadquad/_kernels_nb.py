@@ -692,22 +692,12 @@ def _g_after(d, fix, mv, out):
 
 
 @nb.njit(cache=True)
-def _g_hex_defects(d, fix, mv, out):
-    """The sorted defects of the nodes of a made swap's hexagon (``_defects``)."""
-    n = 0
-    for x in range(6):
-        v = mv[2 + x] if x < 4 else mv[3 + x]  # qa, then qb[1], qb[2]
-        if not fix[v] and d[v] != 0:
-            out[n] = v
-            n += 1
-    for i in range(1, n):
-        x = out[i]
-        j = i - 1
-        while j >= 0 and out[j] > x:
-            out[j + 1] = out[j]
-            j -= 1
-        out[j + 1] = x
-    return n
+def _g_diag_sum(xy, rec, m):
+    """Reference: the diagonal part of ``_glide._key`` for the first ``m`` rows."""
+    diag = 0.0
+    for r in range(m):
+        diag += _g_diagonal(xy, rec[r])
+    return diag
 
 
 @nb.njit(cache=True)
@@ -769,10 +759,10 @@ def _g_chain(
     result = -1
     if not _g_swap_ok(xy, fix, first, cg):
         return -1, True
+    cur = np.empty(6, dtype=np.int64)
+    ncur = _g_after(d, fix, first, cur)
     nlog, nrec, good = _g_do(quads, inc, cnt, d, val, first, log, nlog, rec, nrec, mark, stamp, vis)
     ok = ok and good
-    cur = np.empty(6, dtype=np.int64)
-    ncur = _g_hex_defects(d, fix, first, cur)
     seen = np.empty((most + 2, 6), dtype=np.int64)
     nseen_len = np.empty(most + 2, dtype=np.int64)
     seen[0, :ncur] = cur[:ncur]
@@ -969,9 +959,7 @@ def _g_best_chain(
         if not ok:
             return -1, False
         if m >= 0:
-            diag = 0.0
-            for r in range(m):
-                diag += _g_diagonal(xy, rec[r])
+            diag = _g_diag_sum(xy, rec, m)
             if got < 0 or m < got or (m == got and diag < best_diag):
                 got = m
                 best_diag = diag
@@ -1046,9 +1034,7 @@ def _g_split_chain(quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, sta
                 ok = ok and good
                 if mc < 0:
                     continue
-                diag = 0.0
-                for r in range(mc):
-                    diag += _g_diagonal(xy, trial[r])
+                diag = _g_diag_sum(xy, trial, mc)
                 if m < 0 or mc < m or (mc == m and diag < mdiag):
                     m = mc
                     mdiag = diag
@@ -1068,9 +1054,7 @@ def _g_split_chain(quads, inc, cnt, d, val, xy, fix, cg, v, max_steps, mark, sta
         if not ok:
             return -1, False
         if total < 0:
-            diag = 0.0
-            for r in range(nm):
-                diag += _g_diagonal(xy, moves[r])
+            diag = _g_diag_sum(xy, moves, nm)
             if got < 0 or nm < got or (nm == got and diag < best_diag):
                 got = nm
                 best_diag = diag
