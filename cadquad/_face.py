@@ -18,6 +18,7 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
+from ._mapped import try_mapped
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
@@ -55,8 +56,9 @@ class FaceOptions:
         Rounds of pillowing and re-smoothing for quads still invalid.
     compiled : bool or None
         numba kernels (True), the numpy reference (False) or automatic
-        (None: numba for faces with more than 200 boundary nodes, or once
-        numba is loaded). Both give the same mesh.
+        (None: numba once this process has meshed a few hundred boundary
+        nodes and the kernels are compiled; see ``_kernels.auto_kernels``).
+        Both give the same mesh.
     tip_angle : float
         Boundary corners sharper than this (radians) get a kite quad of
         their own before splitting (0 turns it off).
@@ -66,6 +68,17 @@ class FaceOptions:
         (every combination); the valid mesh with the best worst element is
         kept. Larger faces try them in turn only if meshing fails. The
         paper's algorithm alone: ``retry_guards=(), retry_weights=()``.
+    retry_quality : float
+        The variants are tried only when the first valid mesh has a corner
+        whose scaled Jacobian is below this: on real parts most faces mesh
+        well the first time (a later variant was better on 27 of about 600
+        faces of 13 parts, always on faces that started below 0.75), and
+        four pipelines per face were most of the time spent on them.
+    mapped : bool
+        Mesh four-sided faces (four corners, opposite sides with equal
+        segment counts) by transfinite interpolation when that mesh is valid
+        and as good as the corners allow (``_mapped``, beyond the paper: a
+        perfectly regular grid, at a fraction of the cost).
     """
 
     split: SplitOptions = field(default_factory=SplitOptions)
@@ -82,7 +95,11 @@ class FaceOptions:
     retry_weights: tuple = (STRUCTURED_WEIGHTS,)
     tip_angle: float = float(np.deg2rad(12.0))
     retry_below: int = 400
+    retry_quality: float = 0.75
+    mapped: bool = True
 
+
+_TALLY = {True: 0, False: 0}
 
 #: how much better (in worst scaled Jacobian) a retry variant must be to be kept
 _REAL_GAIN = 0.01
@@ -134,16 +151,17 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     opt = options or FaceOptions()
     loops = _check_loops(loops)
     nb = sum(len(x) for x in loops)
+    if opt.mapped and len(loops) == 1:
+        done = try_mapped(loops[0])
+        if done is not None:
+            P, quads = done
+            h = np.full(len(P), size.constant) if size.constant is not None else size(P)
+            return P, quads, h
     compiled = opt.compiled
     if compiled is None:
-        # numba pays ~1 s once per process to load its kernels; small faces
-        # are quicker with the (bit-identical) numpy reference
-        import sys
+        from ._kernels import auto_kernels
 
-        compiled = True if ("numba" in sys.modules or nb > 200) else False
-        from ._kernels import get_kernels
-
-        compiled = compiled and get_kernels() is not None
+        compiled = auto_kernels(nb) is not None
     # The guard against flat fixed corners trades constraint for quality, and
     # the weights of eq. (1) angles for structure; on small faces (cheap to
     # mesh several times) the alternatives are tried too and the valid mesh
@@ -157,7 +175,7 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
     for w, g in ((w, g) for w in weights for g in guards):
-        if best is not None and nb > opt.retry_below:
+        if best is not None and (nb > opt.retry_below or best[0] >= opt.retry_quality):
             break
         split = replace(opt.split, flat_angle_guard=g, weights=w)
         try:
@@ -168,6 +186,7 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         worst = float(corner_jacobians(P, quads).min())
         if best is None or worst > best[0] + _REAL_GAIN:
             best = (worst, P, quads, h)
+        _TALLY[(w, g) == (weights[0], guards[0])] += 1 if best[1] is P else 0
     if best is None:
         raise first_error
     return best[1], best[2], best[3]

@@ -3,20 +3,58 @@
 Each kernel is a line-by-line transcription of its reference in
 ``_split.py``, ``_smooth.py`` or ``_glide.py`` (same formulas, same
 evaluation order, same candidate order), so both give the same mesh;
-``tests/test_kernels.py`` checks it. numba is
-imported (and the kernels compiled, or loaded from numba's on-disk cache) on
-the first mesh, never at ``import cadquad``. ``CADQUAD_NO_NUMBA=1`` forces
-the reference implementation.
+``tests/test_kernels.py`` checks it. numba is imported (and the kernels
+compiled, or loaded from numba's on-disk cache) on the first mesh that
+wants them, never at ``import cadquad``. ``CADQUAD_NO_NUMBA=1`` forces the
+reference implementation.
+
+Two ways in:
+
+* :func:`get_kernels` loads the kernels in this process, compiling them if
+  numba's cache is cold (``compiled=True``, and the tests of equality).
+* :func:`auto_kernels` is the automatic choice (``compiled=None``). The
+  kernels are worth loading (about a second: numba's import and its cache)
+  once a process has meshed a few hundred boundary nodes; below that the
+  numpy reference is quicker. With a *cold* cache (a fresh install), compiling
+  them takes 30-60 s of CPU, which would make a newcomer's first mesh wait for
+  a minute in silence. So instead the kernels are compiled by a background
+  process (``python -m cadquad._warmup``, detached, so it finishes even if this
+  process ends first and the next run finds a warm cache), the user is told so
+  once, through the ``cadquad`` logger at WARNING level, and meshing goes on
+  with the bit-identical numpy reference until that process is done; the
+  next face then loads the cached kernels.
 """
 
 from __future__ import annotations
 
+import logging
 import os
+import subprocess
+import sys
 
-__all__ = ["get_kernels"]
+__all__ = ["get_kernels", "auto_kernels", "cache_is_warm"]
+
+log = logging.getLogger("cadquad")
 
 _KERNELS = None
 _TRIED = False
+_WARMUP: subprocess.Popen | None = None
+_WORK = 0  # boundary nodes meshed by this process with compiled=None
+
+#: boundary nodes after which loading the kernels pays for itself
+_LOAD_AFTER = 200
+#: the kernels whose cache index tells whether the cache is warm
+_PUBLIC = ("best_split", "six_choice", "sweep_color", "min_corner_det", "glide")
+
+
+def _disabled() -> bool:
+    return bool(os.environ.get("CADQUAD_NO_NUMBA"))
+
+
+def _numba_installed() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("numba") is not None
 
 
 def get_kernels():
@@ -25,7 +63,7 @@ def get_kernels():
     if _TRIED:
         return _KERNELS
     _TRIED = True
-    if os.environ.get("CADQUAD_NO_NUMBA"):
+    if _disabled():
         return None
     try:
         import numba  # noqa: F401
@@ -35,3 +73,73 @@ def get_kernels():
 
     _KERNELS = _kernels_nb
     return _KERNELS
+
+
+def cache_is_warm() -> bool:
+    """Whether numba's on-disk cache holds every public kernel for this source.
+
+    Reads numba's cache index of each kernel (what numba itself reads before
+    compiling: an index written for another version of the source is empty).
+    If numba's internals cannot be read, the cache is taken as warm, which
+    falls back to compiling in this process as numba would.
+    """
+    from . import _kernels_nb
+
+    try:
+        return all(
+            len(getattr(_kernels_nb, name)._cache._cache_file._load_index()) > 0 for name in _PUBLIC
+        )
+    except Exception:  # numba's private layout changed: behave like plain numba
+        return True
+
+
+def _start_warmup() -> None:
+    global _WARMUP
+    env = dict(os.environ, CADQUAD_WARMUP="1")
+    try:
+        _WARMUP = subprocess.Popen(
+            [sys.executable, "-m", "cadquad._warmup"],
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            env=env,
+            start_new_session=True,
+        )
+    except OSError as exc:  # no way to spawn: compile here, as plain numba would
+        log.warning("cadquad: compiling its numba kernels (once, 30-60 s): %s", exc)
+        return
+    log.warning(
+        "cadquad: compiling its numba kernels once for this installation, in a background "
+        "process (about 30-60 s of CPU); meshing goes on with the numpy reference meanwhile "
+        "(same mesh, slower on large faces)"
+    )
+
+
+def auto_kernels(work: int):
+    """Kernels for ``compiled=None``: ``None`` while they are not worth or not ready to load.
+
+    ``work`` is the number of boundary nodes of the face about to be meshed;
+    it is added to this process's tally, and the kernels are loaded once the
+    tally passes ``_LOAD_AFTER`` (numba costs about a second to load).
+    """
+    global _WORK, _WARMUP
+    if _KERNELS is not None:
+        return _KERNELS
+    if _TRIED or _disabled():
+        return None  # tried and numba is missing, or turned off
+    _WORK += work
+    if _WORK <= _LOAD_AFTER and "numba" not in sys.modules:
+        return None
+    if os.environ.get("CADQUAD_WARMUP"):
+        return get_kernels()  # the warm-up process itself compiles in-process
+    if not _numba_installed():
+        return get_kernels()  # records that numba is missing: None
+    if _WARMUP is not None:
+        if _WARMUP.poll() is None:
+            return None  # still compiling
+        _WARMUP = None  # done (or died: then get_kernels compiles what is missing)
+        return get_kernels()
+    if cache_is_warm():
+        return get_kernels()
+    _start_warmup()
+    return None if _WARMUP is not None else get_kernels()

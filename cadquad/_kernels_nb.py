@@ -5,6 +5,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
+from ._linesize import MAX_SAMPLES, REL_FLAT, SAMPLES_PER_H
 from ._smooth import _PROBE_RETRIES as PROBE_RETRIES
 
 TWO_PI = 2.0 * np.pi
@@ -1262,3 +1263,86 @@ def glide(quads, inpatch, xy, fix, ideal, cg, max_steps, max_passes, split_passe
         if not made_any:
             break
     return True
+
+
+@nb.njit(cache=True)
+def _lattice_at(G, x0, y0, inv_d, x, y):
+    nx, ny = G.shape
+    fx = (x - x0) * inv_d
+    fy = (y - y0) * inv_d
+    fi = min(max(np.floor(fx), 0.0), nx - 2.0)
+    fj = min(max(np.floor(fy), 0.0), ny - 2.0)
+    a = min(max(fx - fi, 0.0), 1.0)
+    b = min(max(fy - fj, 0.0), 1.0)
+    i = int(fi)
+    j = int(fj)
+    return (
+        ((1.0 - a) * (1.0 - b)) * G[i, j]
+        + (a * (1.0 - b)) * G[i + 1, j]
+        + ((1.0 - a) * b) * G[i, j + 1]
+        + (a * b) * G[i + 1, j + 1]
+    )
+
+
+@nb.njit(cache=True)
+def line_nodes(G, x0, y0, inv_d, px, py, qx, qy, hp, hq, parity, nmin):
+    """Reference: ``_linesize.line_nodes`` (inner nodes of a splitting line)."""
+    dx = qx - px
+    dy = qy - py
+    L = np.hypot(dx, dy)
+    m = int(min(max(np.ceil(SAMPLES_PER_H * L / min(hp, hq)), 1.0), MAX_SAMPLES))
+    s = np.empty(m + 1)
+    h = np.empty(m + 1)
+    h[0] = hp
+    h[m] = hq
+    for k in range(m + 1):
+        t = k / m
+        s[k] = t * L
+        if 0 < k < m:
+            h[k] = _lattice_at(G, x0, y0, inv_d, px + dx * t, py + dy * t)
+    F = np.empty(m + 1)
+    F[0] = 0.0
+    for k in range(m):
+        ds = s[k + 1] - s[k]
+        ha = h[k]
+        hb = h[k + 1]
+        dh = hb - ha
+        if abs(dh) <= REL_FLAT * max(ha, hb):
+            piece = ds / (0.5 * (ha + hb))
+        else:
+            piece = ds / dh * np.log(hb / ha)
+        F[k + 1] = F[k] + piece
+    nstar = F[m]
+    n = parity + 2 * np.rint((nstar - parity) / 2.0)
+    nm = nmin + ((nmin - parity) % 2)
+    if n < nm:
+        n = nm
+    n = int(n)
+    if n <= 1:
+        return np.empty((0, 2)), np.empty(0)
+    xy = np.empty((n - 1, 2))
+    hk = np.empty(n - 1)
+    k = 0
+    for c in range(1, n):
+        target = nstar * c / n
+        while k < m and F[k + 1] <= target:
+            k += 1
+        kk = min(max(k, 0), m - 1)
+        sa = s[kk]
+        h0 = h[kk]
+        h1 = h[kk + 1]
+        dsk = s[kk + 1] - sa
+        dhk = h1 - h0
+        dF = target - F[kk]
+        if abs(dhk) <= REL_FLAT * max(h0, h1):
+            sk = sa + dF * 0.5 * (h0 + h1)
+        else:
+            grad = dhk / (dsk if dsk > 0 else 1.0)
+            sk = sa + (h0 * np.expm1(dF * grad)) / grad
+        sk = min(max(sk, sa), s[kk + 1])
+        frac = (sk - sa) / dsk if dsk > 0 else 0.0
+        hk[c - 1] = h0 + (h1 - h0) * frac
+        r = sk / L
+        xy[c - 1, 0] = px + dx * r
+        xy[c - 1, 1] = py + dy * r
+    return xy, hk

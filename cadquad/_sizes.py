@@ -230,6 +230,23 @@ def _lift(xy: np.ndarray) -> np.ndarray:
     return np.column_stack([xy, np.zeros(len(xy))])
 
 
+def sample_sizes(size, xy: np.ndarray) -> np.ndarray | None:
+    """Sizes of any size field at ``xy``, or ``None`` where it is not usable there.
+
+    For sampling a field where it need not be defined (a lattice over a
+    face's bounding box reaches outside the face): instead of raising, a
+    field that fails, or gives a non-positive or non-finite value anywhere,
+    makes this return ``None``.
+    """
+    try:
+        vals = np.asarray(size(xy), dtype=np.float64).reshape(-1)
+    except SizeError:
+        return None
+    if len(vals) != len(xy) or not (np.isfinite(vals) & (vals > 0)).all():
+        return None
+    return vals
+
+
 def as_size_function(size: SizeLike, to_model=None) -> SizeFunction:
     """Normalise any accepted size specification into a :class:`SizeFunction`."""
     if isinstance(size, SizeFunction):

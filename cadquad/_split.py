@@ -29,6 +29,7 @@ import numpy as np
 
 from ._boundary import place_by_size
 from ._errors import MeshingError
+from ._linesize import SizeLattice, line_nodes
 from ._objective import (
     CLOSURE_WEIGHTS_1,
     CLOSURE_WEIGHTS_2,
@@ -261,9 +262,10 @@ def _parity_n_scalar(nstar: float, parity: int, nmin: int) -> int:
 
 
 class _Splitter:
-    def __init__(self, nodes: _Nodes, size, options: SplitOptions, kernels=None):
+    def __init__(self, nodes: _Nodes, size, options: SplitOptions, kernels=None, lattice=None):
         self.nodes = nodes
         self.size = size
+        self.lattice = lattice
         self.opt = options
         self.kernels = kernels
         w = options.weights
@@ -531,10 +533,19 @@ class _Splitter:
         N = len(lp)
         a, b = lp[i], lp[j]
         p, q = nodes.xy[a], nodes.xy[b]
-        s, h, nstar = self._line_nstar(p, q, nodes.h[a], nodes.h[b])
         gap = j - i
-        n = _parity_n_scalar(nstar, gap % 2, max(1, 4 - gap, 4 - (N - gap)))
-        xy, hk = self._place(p, q, s, h, n)
+        nmin = max(1, 4 - gap, 4 - (N - gap))
+        lat = self.lattice
+        if lat is None:
+            s, h, nstar = self._line_nstar(p, q, nodes.h[a], nodes.h[b])
+            xy, hk = self._place(p, q, s, h, _parity_n_scalar(nstar, gap % 2, nmin))
+        elif self.kernels is not None:
+            xy, hk = self.kernels.line_nodes(
+                lat.G, lat.x0, lat.y0, lat.inv_d, p[0], p[1], q[0], q[1],
+                nodes.h[a], nodes.h[b], gap % 2, nmin,
+            )  # fmt: skip
+        else:
+            xy, hk = line_nodes(lat, p, q, nodes.h[a], nodes.h[b], gap % 2, nmin)
         new = nodes.add(xy, hk)
         nodes.degree[a] += 1
         nodes.degree[b] += 1
@@ -638,7 +649,8 @@ def split_loops(
             raise MeshingError("compiled=True needs numba: pip install numba")
     else:
         kernels = None
-    sp = _Splitter(nodes, size, options, kernels)
+    lattice = None if size.constant is not None else SizeLattice.build(size, xy, nodes.h[: len(xy)])
+    sp = _Splitter(nodes, size, options, kernels, lattice)
     single = sp.merge_holes(loops)
     sp.run(single)
     quads = np.array(nodes.quads, dtype=np.int64).reshape(-1, 4)

@@ -1,0 +1,26 @@
+"""Compile the numba kernels into numba's on-disk cache: ``python -m cadquad._warmup``.
+
+Started in the background by :func:`cadquad._kernels.auto_kernels` when the
+cache is cold. It meshes a few small domains with ``compiled=True`` through
+the real pipeline, so every kernel is compiled with the argument types the
+pipeline passes (numba caches one entry per type signature): a graded face
+with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
+face with a sharp tip.
+"""
+
+from __future__ import annotations
+
+
+def warm_up() -> None:
+    """Mesh small domains with the compiled kernels (filling numba's cache)."""
+    from shapely.geometry import Point, Polygon, box
+
+    from ._api import mesh
+
+    graded = box(0, 0, 1, 0.4).difference(Point(0.7, 0.2).buffer(0.08))
+    mesh(graded, size=lambda p: 0.02 + 0.15 * p[:, 1], compiled=True)
+    mesh(Polygon([(0, 0), (1, 0), (1, 0.6), (0.5, 0.08), (0, 0.6)]), size=0.05, compiled=True)
+
+
+if __name__ == "__main__":
+    warm_up()
