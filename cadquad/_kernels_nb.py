@@ -1346,3 +1346,92 @@ def line_nodes(G, x0, y0, inv_d, px, py, qx, qy, hp, hq, parity, nmin):
         xy[c - 1, 0] = px + dx * r
         xy[c - 1, 1] = py + dy * r
     return xy, hk
+
+
+@nb.njit(cache=True)
+def swap_pass(quads, xy, fix, dev, e, owner, pairs, cand, cg):
+    """Reference: ``_swap._swap_pass`` (one pass of valence edge swaps, in place)."""
+    touched = np.zeros(quads.shape[0], dtype=np.bool_)
+    changed = False
+    hexa = np.empty(6, dtype=np.int64)
+    base = np.empty(6, dtype=np.int64)
+    d = np.empty(6, dtype=np.int64)
+    u = np.empty(6, dtype=np.int64)
+    for ci in range(cand.shape[0]):
+        c = cand[ci]
+        h1 = pairs[c, 0]
+        h2 = pairs[c, 1]
+        q1 = owner[h1]
+        q2 = owner[h2]
+        if touched[q1] or touched[q2]:
+            continue
+        a = e[h1, 0]
+        b = e[h1, 1]
+        i1 = 0
+        while quads[q1, i1] != a:
+            i1 += 1
+        if quads[q1, (i1 + 1) % 4] != b:
+            continue
+        i2 = 0
+        while quads[q2, i2] != b:
+            i2 += 1
+        if quads[q2, (i2 + 1) % 4] != a:
+            continue
+        hexa[0] = b
+        hexa[1] = quads[q1, (i1 + 2) % 4]
+        hexa[2] = quads[q1, (i1 + 3) % 4]
+        hexa[3] = a
+        hexa[4] = quads[q2, (i2 + 2) % 4]
+        hexa[5] = quads[q2, (i2 + 3) % 4]
+        distinct = True
+        for x in range(6):
+            for y in range(x + 1, 6):
+                if hexa[x] == hexa[y]:
+                    distinct = False
+        if not distinct:
+            continue
+        before = 0
+        for x in range(6):
+            base[x] = dev[hexa[x]]
+            before += base[x] * base[x]
+        best_s = -1
+        best_after = 0
+        for s in range(1, 3):
+            for x in range(6):
+                d[x] = base[x]
+            d[0] -= 1
+            d[3] -= 1
+            d[s] += 1
+            d[s + 3] += 1
+            after = 0
+            for x in range(6):
+                after += d[x] * d[x]
+            if after < before and (best_s < 0 or after < best_after):
+                for x in range(6):
+                    u[x] = hexa[(x + s) % 6]
+                if _g_quad_ok(xy, fix, u[0], u[1], u[2], u[3], cg) and _g_quad_ok(
+                    xy, fix, u[3], u[4], u[5], u[0], cg
+                ):
+                    best_s = s
+                    best_after = after
+        if best_s < 0:
+            continue
+        s = best_s
+        for x in range(6):
+            u[x] = hexa[(x + s) % 6]
+        quads[q1, 0] = u[0]
+        quads[q1, 1] = u[1]
+        quads[q1, 2] = u[2]
+        quads[q1, 3] = u[3]
+        quads[q2, 0] = u[3]
+        quads[q2, 1] = u[4]
+        quads[q2, 2] = u[5]
+        quads[q2, 3] = u[0]
+        touched[q1] = True
+        touched[q2] = True
+        dev[hexa[0]] -= 1
+        dev[hexa[3]] -= 1
+        dev[hexa[s]] += 1
+        dev[hexa[s + 3]] += 1
+        changed = True
+    return changed

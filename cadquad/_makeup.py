@@ -158,7 +158,7 @@ def make_up(
             if not swaps:
                 break
             before = quads
-            quads = swap_edges(P, quads, fixed, guard=guard, near=near)
+            quads = swap_edges(P, quads, fixed, guard=guard, near=near, compiled=compiled)
             if lookahead and near is None:
                 P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
             if not changed and np.array_equal(before, quads):

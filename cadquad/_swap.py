@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 
 __all__ = ["swap_edges", "ideal_valence"]
@@ -36,28 +37,102 @@ def ideal_valence(P, quads, fixed):
     return ideal
 
 
-def _quad_ok(P, q, fixed, guard):
-    X = P[q]
-    x, y = X[:, 0], X[:, 1]
-    area = 0.5 * (np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+def _quad_ok(xy, fix, q, cg):
+    """Positive area and no flat, reflex or cusp corner at a fixed node.
+
+    The scalar form of ``_lookahead._Topo.quad_ok`` (and of the kernel's
+    ``_g_quad_ok``), so the compiled swap pass makes the same swaps.
+    """
+    area = 0.0
+    for i in range(4):
+        j = q[(i + 1) % 4]
+        area += xy[q[i], 0] * xy[j, 1] - xy[j, 0] * xy[q[i], 1]
     if area <= 0:
         return False
-    e1 = np.roll(X, -1, axis=0) - X
-    e2 = np.roll(X, 1, axis=0) - X
-    ang = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], (e1 * e2).sum(1))
-    ang = np.where(ang < 0, ang + 2 * np.pi, ang)
-    bad = (ang > np.pi - guard) | (ang < guard)
-    return not (bad & fixed[q]).any()
+    for i in range(4):
+        if not fix[q[i]]:
+            continue
+        p, n = q[(i + 3) % 4], q[(i + 1) % 4]
+        x0, y0 = xy[q[i], 0], xy[q[i], 1]
+        ax, ay = xy[n, 0] - x0, xy[n, 1] - y0
+        bx, by = xy[p, 0] - x0, xy[p, 1] - y0
+        cross = ax * by - ay * bx
+        dot = ax * bx + ay * by
+        norm = (ax * ax + ay * ay) ** 0.5 * (bx * bx + by * by) ** 0.5
+        if norm == 0:
+            return False
+        if cross <= 0 or dot > cg * norm or dot < -cg * norm:
+            return False
+    return True
 
 
-def swap_edges(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD, near=None):
+def _swap_pass(quads, xy, fix, dev, e, owner, pairs, cand, cg):
+    """One pass over the candidate edges, in order; swaps in place, returns whether any."""
+    touched = np.zeros(len(quads), dtype=bool)
+    changed = False
+    for c in cand:
+        h1, h2 = pairs[c]
+        q1, q2 = owner[h1], owner[h2]
+        if touched[q1] or touched[q2]:
+            continue
+        a, b = e[h1]
+        r1 = quads[q1].tolist()
+        r1 = r1[r1.index(a) :] + r1[: r1.index(a)]  # a, b, c, d
+        if r1[1] != b:
+            continue
+        r2 = quads[q2].tolist()
+        r2 = r2[r2.index(b) :] + r2[: r2.index(b)]  # b, a, e, f
+        if r2[1] != a:
+            continue
+        hexa = [b, r1[2], r1[3], a, r2[2], r2[3]]
+        if len(set(hexa)) < 6:
+            continue
+        base = [int(dev[v]) for v in hexa]
+        before = sum(x * x for x in base)
+        best = None
+        for s in (1, 2):  # diagonals (hexa[s], hexa[s+3])
+            d = list(base)
+            d[0] -= 1  # b
+            d[3] -= 1  # a
+            d[s] += 1
+            d[s + 3] += 1
+            after = sum(x * x for x in d)
+            if after < before and (best is None or after < best[0]):
+                u = hexa[s:] + hexa[:s]  # u0 .. u5 with the new diagonal u0-u3
+                qa = (u[0], u[1], u[2], u[3])
+                qb = (u[3], u[4], u[5], u[0])
+                if _quad_ok(xy, fix, qa, cg) and _quad_ok(xy, fix, qb, cg):
+                    best = (after, qa, qb, s)
+        if best is None:
+            continue
+        _, qa, qb, s = best
+        quads[q1] = qa
+        quads[q2] = qb
+        touched[q1] = touched[q2] = True
+        dev[hexa[0]] -= 1
+        dev[hexa[3]] -= 1
+        dev[hexa[s]] += 1
+        dev[hexa[s + 3]] += 1
+        changed = True
+    return changed
+
+
+def swap_edges(
+    P, quads, fixed, max_passes: int = 8, guard: float = _GUARD, near=None, compiled=False
+):
     """Swap interior edges while the valence deviation drops; returns new quads.
 
     ``near`` (a mask of nodes), if given, limits the swaps to edges with an
-    end in it.
+    end in it. ``compiled`` runs each pass in the numba kernel
+    ``_kernels_nb.swap_pass``, a transcription of ``_swap_pass``.
     """
     quads = np.array(quads, dtype=np.int64, copy=True)
     ideal = ideal_valence(P, quads, fixed)
+    xy = np.ascontiguousarray(np.asarray(P, dtype=np.float64)[:, :2])
+    fix = np.asarray(fixed, dtype=bool)
+    cg = float(np.cos(guard))
+    kernels = get_kernels() if compiled else None
+    run = kernels.swap_pass if kernels is not None else _swap_pass
     for _ in range(max_passes):
         val = np.bincount(quads.ravel(), minlength=len(P))
         dev = val - ideal
@@ -77,50 +152,6 @@ def swap_edges(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD, near
         cand = np.flatnonzero(over)
         if not len(cand):
             break
-        touched = np.zeros(len(quads), dtype=bool)
-        changed = False
-        for c in cand:
-            h1, h2 = pairs[c]
-            q1, q2 = owner[h1], owner[h2]
-            if touched[q1] or touched[q2]:
-                continue
-            a, b = e[h1]
-            r1 = quads[q1]
-            r1 = np.roll(r1, -int(np.flatnonzero(r1 == a)[0]))  # a, b, c, d
-            if r1[1] != b:
-                continue
-            r2 = quads[q2]
-            r2 = np.roll(r2, -int(np.flatnonzero(r2 == b)[0]))  # b, a, e, f
-            if r2[1] != a:
-                continue
-            hexa = np.array([b, r1[2], r1[3], a, r2[2], r2[3]])
-            if len(set(hexa.tolist())) < 6:
-                continue
-            base = dev[hexa]
-            before = float((base**2).sum())
-            best = None
-            for s in (1, 2):  # diagonals (hexa[s], hexa[s+3])
-                d = base.copy()
-                d[0] -= 1  # b
-                d[3] -= 1  # a
-                d[s] += 1
-                d[s + 3] += 1
-                after = float((d**2).sum())
-                if after < before - 1e-9 and (best is None or after < best[0]):
-                    u = np.roll(hexa, -s)  # u0 .. u5 with the new diagonal u0-u3
-                    qa = u[[0, 1, 2, 3]]
-                    qb = u[[3, 4, 5, 0]]
-                    if _quad_ok(P, qa, fixed, guard) and _quad_ok(P, qb, fixed, guard):
-                        best = (after, qa, qb, s)
-            if best is None:
-                continue
-            _, qa, qb, s = best
-            quads[q1] = qa
-            quads[q2] = qb
-            touched[q1] = touched[q2] = True
-            dev[[hexa[0], hexa[3]]] -= 1
-            dev[[hexa[s], hexa[s + 3]]] += 1
-            changed = True
-        if not changed:
+        if not run(quads, xy, fix, dev, e, owner, pairs, cand, cg):
             break
     return quads

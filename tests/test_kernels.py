@@ -101,3 +101,20 @@ def test_probe_retries_match_between_kernel_and_reference():
     a = smooth_points(P, Q, fixed, h, size=sf, compiled=False)
     b = smooth_points(P, Q, fixed, h, size=sf, compiled=True)
     np.testing.assert_array_equal(a, b)
+
+
+def test_swap_kernel_matches_reference():
+    """The numba swap pass makes the same swaps as the reference (and swaps on most domains)."""
+    from cadquad._swap import swap_edges
+
+    swapped = 0
+    for name in NAMES:
+        loops, sf = _loops(name)
+        P, Q, h = split_loops(loops, sf)
+        fixed = np.zeros(len(P), dtype=bool)
+        fixed[: sum(len(lp) for lp in loops)] = True
+        a = swap_edges(P, Q, fixed, compiled=False)
+        b = swap_edges(P, Q, fixed, compiled=True)
+        np.testing.assert_array_equal(a, b, err_msg=name)
+        swapped += bool((a != Q).any())
+    assert swapped >= 4
