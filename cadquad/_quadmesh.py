@@ -81,6 +81,14 @@ class FaceMesh:
         """Local ids of the nodes on the face boundary."""
         return np.flatnonzero(self.edge_ids >= 0)
 
+    def __repr__(self) -> str:
+        # the dataclass default prints every array in full (14 KB for a small face)
+        o, n = (", ".join(f"{float(c):.4g}" for c in v) for v in (self.origin, self.normal))
+        return (
+            f"FaceMesh(face_id={self.face_id}, nodes={len(self.nodes)}, quads={len(self.quads)}, "
+            f"plane origin=({o}) normal=({n}))"
+        )
+
 
 @dataclass(frozen=True)
 class QuadMesh:
@@ -154,8 +162,10 @@ class QuadMesh:
         return len(self.quads)
 
     def __repr__(self) -> str:
-        nf = len(self.faces) or 1
-        return f"QuadMesh({self.n_points} nodes, {self.n_quads} quads, {nf} face(s))"
+        return (
+            f"QuadMesh(points={self.n_points}, quads={self.n_quads}, faces={len(self.faces)}, "
+            f"skipped={len(self.skipped_faces)}, failed={len(self.failed_faces)})"
+        )
 
     # -- transforms (past participle: return new meshes) -------------------
     def with_points(self, points: np.ndarray) -> QuadMesh:
