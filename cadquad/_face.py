@@ -83,6 +83,14 @@ class FaceOptions:
     tip_angle: float = float(np.deg2rad(12.0))
     retry_below: int = 400
 
+    def __post_init__(self):
+        # asked for explicitly, a missing numba is the user's to fix (an extra to
+        # install), not a meshing failure that errors="skip" would file under a face
+        if self.compiled:
+            from ._kernels import require_kernels
+
+            require_kernels()
+
 
 #: how much better (in worst scaled Jacobian) a retry variant must be to be kept
 _REAL_GAIN = 0.01

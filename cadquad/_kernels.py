@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 
-__all__ = ["get_kernels"]
+__all__ = ["get_kernels", "require_kernels"]
 
 _KERNELS = None
 _TRIED = False
@@ -35,3 +35,20 @@ def get_kernels():
 
     _KERNELS = _kernels_nb
     return _KERNELS
+
+
+def require_kernels():
+    """The compiled kernels, or :class:`~cadquad.DependencyError` saying how to get them."""
+    kernels = get_kernels()
+    if kernels is None:
+        from ._errors import DependencyError
+
+        if os.environ.get("CADQUAD_NO_NUMBA"):
+            raise DependencyError(
+                "compiled=True, but CADQUAD_NO_NUMBA is set: unset it, or use compiled=None"
+            )
+        raise DependencyError(
+            "compiled=True needs numba: pip install 'cadquad[fast]' "
+            "(or use compiled=None, which falls back to the numpy reference)"
+        )
+    return kernels

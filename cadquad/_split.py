@@ -631,11 +631,9 @@ def split_loops(
     offs = np.cumsum([0] + [len(lp) for lp in loops_xy])
     loops = [np.arange(offs[k], offs[k + 1]) for k in range(len(loops_xy))]
     if compiled is None or compiled:
-        from ._kernels import get_kernels
+        from ._kernels import get_kernels, require_kernels
 
-        kernels = get_kernels()
-        if compiled and kernels is None:
-            raise MeshingError("compiled=True needs numba: pip install numba")
+        kernels = require_kernels() if compiled else get_kernels()
     else:
         kernels = None
     sp = _Splitter(nodes, size, options, kernels)

@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import re
+import sys
+
 import numpy as np
+import pytest
 from shapely.geometry import Point, box
 
 import cadquad
-from cadquad import FaceMesh, QuadMesh
+from cadquad import DependencyError, FaceMesh, QuadMesh
 
 # -- reprs ----------------------------------------------------------------------------
 
@@ -49,3 +53,53 @@ def test_face_repr_shows_the_plane_frame():
         failed_faces={4: "why"},
     )
     assert repr(m) == "QuadMesh(points=4, quads=1, faces=1, skipped=2, failed=1)"
+
+
+# -- compiled=True without numba --------------------------------------------------------
+
+
+@pytest.fixture
+def no_numba(monkeypatch):
+    """numba made unimportable, and the kernel cache of ``_kernels`` forgotten."""
+    from cadquad import _kernels
+
+    monkeypatch.delenv("CADQUAD_NO_NUMBA", raising=False)
+    monkeypatch.setitem(sys.modules, "numba", None)  # `import numba` raises ImportError
+    monkeypatch.setattr(_kernels, "_TRIED", False)
+    monkeypatch.setattr(_kernels, "_KERNELS", None)
+
+
+def test_compiled_without_numba_names_the_extra(no_numba):
+    plate = box(0, 0, 1, 1)
+    with pytest.raises(DependencyError, match=re.escape("pip install 'cadquad[fast]'")):
+        cadquad.mesh(plate, size=0.25, compiled=True)
+    from cadquad._sizes import as_size_function
+    from cadquad._split import split_loops
+
+    loop = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)
+    with pytest.raises(DependencyError, match="cadquad\\[fast\\]"):
+        split_loops([loop], as_size_function(0.5), compiled=True)
+    # automatic and explicit numpy still mesh, and identically
+    auto = cadquad.mesh(plate, size=0.25)
+    ref = cadquad.mesh(plate, size=0.25, compiled=False)
+    np.testing.assert_array_equal(auto.quads, ref.quads)
+
+
+def test_compiled_without_numba_is_not_a_skipped_face(no_numba):
+    """errors='skip' lists failing faces; a missing extra is no face's fault and is raised."""
+    from shapely.geometry import MultiPolygon
+
+    two = MultiPolygon([box(0, 0, 1, 1), box(2, 0, 3, 1)])
+    with pytest.raises(DependencyError, match="cadquad\\[fast\\]"):
+        cadquad.mesh(two, size=0.25, compiled=True, errors="skip")
+    pytest.importorskip("build123d")
+    import build123d as bd
+
+    with pytest.raises(DependencyError, match="cadquad\\[fast\\]"):
+        cadquad.mesh(bd.Box(2, 1, 1), size=0.5, compiled=True, errors="skip")
+
+
+def test_compiled_with_numba_disabled_says_so(no_numba, monkeypatch):
+    monkeypatch.setenv("CADQUAD_NO_NUMBA", "1")
+    with pytest.raises(DependencyError, match="CADQUAD_NO_NUMBA"):
+        cadquad.mesh(box(0, 0, 1, 1), size=0.25, compiled=True)
