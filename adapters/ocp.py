@@ -28,7 +28,6 @@ from __future__ import annotations
 import logging
 import math
 import os
-import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -46,6 +45,7 @@ from cadquad._errors import (
 from cadquad._parity import fix_global_parity
 from cadquad._quadmesh import FaceMesh, QuadMesh
 from cadquad._sizes import SizeFunction, as_size_function
+from cadquad._warn import warn
 
 try:
     from OCP.BRep import BRep_Builder, BRep_Tool
@@ -401,9 +401,8 @@ class _Model:
             )
         if self.skipped:
             listing = ", ".join(f"face {k}: {v}" for k, v in self.skipped.items())
-            warnings.warn(
-                f"cadquad meshes planar faces only; skipped {len(self.skipped)} face(s): {listing}",
-                stacklevel=3,
+            warn(
+                f"cadquad meshes planar faces only; skipped {len(self.skipped)} face(s): {listing}"
             )
         if not self.faces:
             raise CADError(
@@ -1142,10 +1141,9 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
             builder.UpdateEdge(e, Poly_PolygonOnTriangulation(arr_n, arr_p), tri, loc)
     if differ:
         pairs = ", ".join(f"face {a} shows face {b}'s mesh" for a, b in differ)
-        warnings.warn(
+        warn(
             "faces sharing one kernel face (located copies) carry one OCCT triangulation, "
-            f"and their meshes differ: {pairs}",
-            stacklevel=2,
+            f"and their meshes differ: {pairs}"
         )
     return shape
 

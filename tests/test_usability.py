@@ -103,3 +103,52 @@ def test_compiled_with_numba_disabled_says_so(no_numba, monkeypatch):
     monkeypatch.setenv("CADQUAD_NO_NUMBA", "1")
     with pytest.raises(DependencyError, match="CADQUAD_NO_NUMBA"):
         cadquad.mesh(box(0, 0, 1, 1), size=0.25, compiled=True)
+
+
+# -- warnings point at the caller's line ---------------------------------------------
+
+
+def _skipped_face_warning(record):
+    hits = [w for w in record if "planar faces only" in str(w.message)]
+    assert len(hits) == 1, [str(w.message) for w in record]
+    return hits[0]
+
+
+def test_skipped_faces_warning_points_at_the_callers_line():
+    cq = pytest.importorskip("cadquery")
+    part = cq.Workplane().box(4, 3, 1).faces(">Z").workplane().hole(1)
+    with pytest.warns(UserWarning, match="planar faces only") as record:
+        line = sys._getframe().f_lineno + 1
+        mesh = cadquad.mesh(part, size=0.5)
+    w = _skipped_face_warning(record)
+    assert (w.filename, w.lineno) == (__file__, line)
+    assert len(mesh.skipped_faces) == 1
+
+
+def test_plugin_warning_points_at_the_callers_line():
+    cq = pytest.importorskip("cadquery")
+    from cadquad.adapters import cadquery as cqa
+
+    cqa.register()
+    try:
+        wp = cq.Workplane().box(4, 3, 1).faces(">Z").workplane().hole(1)
+        with pytest.warns(UserWarning, match="planar faces only") as record:
+            line = sys._getframe().f_lineno + 1
+            mesh = wp.quadmesh(0.5)
+    finally:
+        cqa.unregister()
+    w = _skipped_face_warning(record)
+    assert (w.filename, w.lineno) == (__file__, line)
+    assert mesh.n_quads > 0
+
+
+def test_build123d_warning_points_at_the_callers_line():
+    bd = pytest.importorskip("build123d")
+    from cadquad.adapters import build123d as bda
+
+    part = bd.Box(4, 3, 1) - bd.Cylinder(0.5, 2)
+    with pytest.warns(UserWarning, match="planar faces only") as record:
+        line = sys._getframe().f_lineno + 1
+        bda.mesh(part, size=0.5)
+    w = _skipped_face_warning(record)
+    assert (w.filename, w.lineno) == (__file__, line)
