@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -48,8 +49,10 @@ from cadquad._sizes import SizeFunction, as_size_function
 from cadquad._warn import warn
 
 try:
+    from OCP.Bnd import Bnd_Box
     from OCP.BRep import BRep_Builder, BRep_Tool
     from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
+    from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
     from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
     from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
@@ -71,7 +74,16 @@ except ImportError as exc:  # pragma: no cover - depends on the environment
         "or pip install 'cadquad[build123d]'"
     ) from exc
 
-__all__ = ["mesh_shape", "attach", "describe", "as_shape", "read_file", "face_ids", "edge_ids"]
+__all__ = [
+    "mesh_shape",
+    "estimate",
+    "attach",
+    "describe",
+    "as_shape",
+    "read_file",
+    "face_ids",
+    "edge_ids",
+]
 
 log = logging.getLogger(__name__)
 
@@ -786,6 +798,7 @@ def mesh_shape(
     workers: int | None = None,
     max_elements: int | None = 2_000_000,
     feature_angle: float | None = None,
+    progress=None,
     **face_options,
 ) -> QuadMesh:
     """Conforming all-quad mesh of the planar faces of a CAD shape.
@@ -815,6 +828,10 @@ def mesh_shape(
     feature_angle : float, optional
         Accepted for symmetry with 2-D input and ignored: CAD vertices are
         always nodes and CAD edges are true curves, never resampled polylines.
+    progress : callable, optional
+        ``progress(done, total)``: called with ``done = 0`` once the faces
+        to mesh are known, then as each face is done (meshed, copied or
+        failed), in the calling thread.
     **face_options
         Face options (``makeup``, ``smooth``, ``smooth_iterations``,
         ``size_weight``, ``min_jacobian``, ``weights``, ...; see
@@ -936,21 +953,35 @@ def mesh_shape(
         loops_uv = [uv for *_, uv in prepared[fid]]
         return (fid, loops_uv, user_size, face.origin, face.x_axis, face.y_axis, fopt)
 
+    done = 0
+
+    def tick(k=1):
+        nonlocal done
+        done += k
+        if progress is not None:
+            progress(done, len(prepared))
+
+    def ticked(results):
+        for r in results:
+            tick()
+            yield r
+
     def run(fids):
         jobs = [job(fid) for fid in fids]
         if not jobs:
             return []
         if workers is not None and workers > 1:
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                return list(pool.map(_mesh_face_job, jobs))
+                return list(ticked(pool.map(_mesh_face_job, jobs)))
         if executor is not None:
-            return list(executor.map(_mesh_face_job, jobs))
-        return [_mesh_face_job(j) for j in jobs]
+            return list(ticked(executor.map(_mesh_face_job, jobs)))
+        return list(ticked(_mesh_face_job(j) for j in jobs))
 
     # Faces that are located copies of one kernel face (the top and bottom of an
     # extrusion, patterned features) get congruent meshes when the size is constant:
     # OCCT keeps one triangulation per kernel face, so attach() is then exact.
     instance_of = _instances(model, prepared) if sf.constant is not None else {}
+    tick(0)
     results = {r[0]: r for r in run([f for f in prepared if f not in instance_of])}
     retry = []
     for fid, rep_fid in instance_of.items():
@@ -962,6 +993,7 @@ def mesh_shape(
             retry.append(fid)
         else:
             results[fid] = (fid, *moved, None)
+            tick()
     results.update({r[0]: r for r in run(retry)})
     results = [results[fid] for fid in sorted(results)]
 
@@ -1155,6 +1187,30 @@ def _edge_params(fm: FaceMesh, eid: int, nodes, u_first: float, u_last: float) -
     out = np.array([byg.get(int(g), np.nan) for g in nodes], dtype=np.float64)
     out[0], out[-1] = u_first, u_last
     return out
+
+
+def estimate(shape_or_path, size) -> dict:
+    """What :func:`mesh_shape` would be asked to do, without meshing (``cadquad mesh`` prints it).
+
+    Keys: ``faces`` (planar faces), ``skipped`` (non-planar ones), ``quads``
+    (the estimate ``integral of dA / h^2`` that ``max_elements`` is checked
+    against) and ``extent`` (the bounding-box sides, which tell a size in the
+    wrong units at a glance).
+    """
+    shape = as_shape(shape_or_path)
+    model = _Model(shape)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # mesh_shape warns about the skipped faces
+        model.classify()
+    box = Bnd_Box()
+    BRepBndLib.AddOptimal_s(shape, box, False, False)
+    x0, y0, z0, x1, y1, z1 = box.Get()
+    return {
+        "faces": len(model.faces),
+        "skipped": len(model.skipped),
+        "quads": _estimate_elements(model, as_size_function(_user_size(size))),
+        "extent": (x1 - x0, y1 - y0, z1 - z0),
+    }
 
 
 def describe(shape_or_path) -> list[dict]:

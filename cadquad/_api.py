@@ -17,7 +17,7 @@ from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeLike, as_size_function
 from ._split import SplitOptions
 
-__all__ = ["mesh"]
+__all__ = ["mesh", "estimate"]
 
 log = logging.getLogger("cadquad")
 
@@ -138,6 +138,7 @@ def mesh(
     executor=None,
     workers: int | None = None,
     thin_features: bool = True,
+    progress=None,
     **options,
 ) -> QuadMesh:
     """Mesh a planar domain or the planar faces of a CAD shape with quadrilaterals.
@@ -165,6 +166,10 @@ def mesh(
     thin_features : bool
         Planar input: cap the size by the local width so that features
         thinner than ``h`` still get one element across (see ``_features``).
+    progress : callable, optional
+        ``progress(done, total)``, called with ``done = 0`` when meshing
+        starts and then as each CAD face (or polygon of a MultiPolygon) is
+        done; ``cadquad mesh`` draws its progress with it.
     **options
         Face options (:class:`cadquad._face.FaceOptions` and
         :class:`cadquad._split.SplitOptions` fields): ``makeup``,
@@ -192,6 +197,7 @@ def mesh(
             errors=errors,
             executor=executor,
             workers=workers,
+            progress=progress,
             **options,
         )
     fopt = face_options(**options)
@@ -203,7 +209,32 @@ def mesh(
             f"the size asks for about {est:,.0f} elements, above max_elements = "
             f"{max_elements:,}; use a larger size or raise max_elements"
         )
-    return _mesh_polygons(polygons, sf, np.deg2rad(feature_angle), fopt, errors, thin_features)
+    return _mesh_polygons(
+        polygons, sf, np.deg2rad(feature_angle), fopt, errors, thin_features, progress
+    )
+
+
+def estimate(geometry, size) -> dict:
+    """What :func:`mesh` would be asked to do, without meshing.
+
+    Keys: ``faces`` (planar CAD faces, or polygons), ``skipped``
+    (non-planar CAD faces), ``quads`` (the estimate ``∫dA/h²`` that
+    ``max_elements`` is checked against) and ``extent`` (the sides of the
+    bounding box: a size in the wrong units shows at a glance).
+    """
+    if _is_cad(geometry):
+        from .adapters import ocp
+
+        return ocp.estimate(geometry, size)
+    polygons = parse_geometry(geometry)
+    bounds = np.array([p.bounds for p in polygons])
+    lo, hi = bounds[:, :2].min(0), bounds[:, 2:].max(0)
+    return {
+        "faces": len(polygons),
+        "skipped": 0,
+        "quads": estimate_elements(polygons, as_size_function(size)),
+        "extent": (float(hi[0] - lo[0]), float(hi[1] - lo[1]), 0.0),
+    }
 
 
 class _ScaledSize:
@@ -310,10 +341,14 @@ def _poor_elements(P, Q, nb):
     return min(worst, 1.0), P[np.unique(Q[poor])]
 
 
-def _mesh_polygons(polygons, sf, feature_angle, fopt, errors, thin_features=True) -> QuadMesh:
+def _mesh_polygons(
+    polygons, sf, feature_angle, fopt, errors, thin_features=True, progress=None
+) -> QuadMesh:
     pts_all, quads_all, sizes_all, bnd_all = [], [], [], []
     edge_nodes, vertex_nodes, failed = {}, {}, {}
     offset = 0
+    if progress is not None:
+        progress(0, len(polygons))
     for part, poly in enumerate(polygons):
         try:
             dom, P, Q, h = _mesh_polygon(poly, sf, feature_angle, fopt, thin_features, part)
@@ -323,6 +358,9 @@ def _mesh_polygons(polygons, sf, feature_angle, fopt, errors, thin_features=True
                 raise type(exc)(msg) from exc
             failed[part] = str(exc)
             continue
+        finally:
+            if progress is not None:
+                progress(part + 1, len(polygons))
         nb = sum(len(lp) for lp in dom.loops)
         bnd = np.zeros(len(P), dtype=bool)
         bnd[:nb] = True

@@ -37,9 +37,10 @@ import json
 import logging
 import math
 import sys
+import threading
+import time
 import traceback
 import warnings
-from concurrent.futures import Executor, Future
 from pathlib import Path
 
 import numpy as np
@@ -191,43 +192,81 @@ def _read_geometry(path: str):
 # -- progress -----------------------------------------------------------------
 
 
-class ProgressExecutor(Executor):
-    """An executor that ticks a progress bar as the faces it runs finish.
+#: seconds between the plain progress lines when stderr is not a terminal
+PROGRESS_EVERY = 5.0
+#: above this many estimated quads the command stops unless --max-elements is given:
+#: a size typed in the wrong units (0.1 for 0.1 mm on a part drawn in mm) asks for millions
+CLI_MAX_ELEMENTS = 500_000
 
-    It runs each task at once in the calling thread (cadquad.mesh then meshes
-    serially, as without an executor), or hands it to ``inner``. The number of
-    faces is not known in advance, so the bar counts faces and their rate.
+
+class Progress:
+    """The ``progress(done, total)`` callback of :func:`cadquad.mesh`, shown on stderr.
+
+    With a tqdm ``bar`` (stderr is a terminal) it moves the bar. Without one
+    (stderr is a pipe or a log file, where a bar would be noise) it prints a
+    plain line every ``every`` seconds, from a heartbeat thread too, so that
+    one large face that takes minutes still shows that the run is alive.
     """
 
-    def __init__(self, bar, inner: Executor | None = None):
-        self.bar = bar
-        self.inner = inner
+    def __init__(self, unit: str, bar=None, every: float | None = None, stream=None):
+        self.unit, self.bar = unit, bar
+        self.every = PROGRESS_EVERY if every is None else every
+        self.stream = stream if stream is not None else sys.stderr
+        self.start = self.last = time.monotonic()
+        self.done, self.total = 0, None
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread = None
+        if bar is None:
+            self._thread = threading.Thread(target=self._beat, name="cadquad-progress", daemon=True)
+            self._thread.start()
 
-    def submit(self, fn, /, *args, **kwargs):
-        if self.inner is not None:
-            fut = self.inner.submit(fn, *args, **kwargs)
-        else:
-            fut = Future()
-            try:
-                fut.set_result(fn(*args, **kwargs))
-            except BaseException as exc:  # delivered through the future, as a pool would
-                fut.set_exception(exc)
-        fut.add_done_callback(lambda _f: self.bar.update(1))
-        return fut
+    def __call__(self, done: int, total: int) -> None:
+        with self._lock:
+            if self.bar is not None:
+                if getattr(self.bar, "total", None) != total:
+                    self.bar.total = total
+                self.bar.update(done - self.done)
+            self.done, self.total = done, total
+            if self.bar is None and time.monotonic() - self.last >= self.every:
+                self._line()
 
-    def shutdown(self, wait=True, *, cancel_futures=False):
-        if self.inner is not None:
-            self.inner.shutdown(wait=wait, cancel_futures=cancel_futures)
+    def _line(self) -> None:
+        now = time.monotonic()
+        what = (
+            "preparing the faces"
+            if self.total is None
+            else f"meshed {self.done}/{self.total} {self.unit}"
+        )
+        print(f"cadquad: {what}, {now - self.start:.0f} s", file=self.stream, flush=True)
+        self.last = now
+
+    def _beat(self) -> None:
+        while not self._stop.wait(max(self.every, 0.1)):
+            with self._lock:
+                if time.monotonic() - self.last >= self.every:
+                    self._line()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
+        if self.bar is not None:
+            self.bar.close()
 
 
-def _progress_bar(enabled: bool):
+def _progress_bar(enabled: bool, unit: str = "faces"):
     if not enabled:
         return None
     try:
         from tqdm import tqdm
     except ImportError:
         return None
-    return tqdm(unit=" faces", desc="meshing", file=sys.stderr, leave=False)
+    return tqdm(unit=f" {unit}", desc="meshing", file=sys.stderr, leave=False)
+
+
+def _extent(sides) -> str:
+    return " x ".join(f"{v:.4g}" for v in sides if v > 0) or "0"
 
 
 # -- commands -----------------------------------------------------------------
@@ -270,7 +309,8 @@ def _quality_table(mesh) -> str:
 def _cmd_mesh(args, parser) -> int:
     import cadquad
 
-    from ._errors import ExportError
+    from ._api import estimate
+    from ._errors import ExportError, TooManyElementsError
     from ._export import _format_for
 
     if args.output is None and args.png is None and not args.report:
@@ -294,36 +334,54 @@ def _cmd_mesh(args, parser) -> int:
             write_opts["msh_version"] = args.msh_version
 
     geometry, is_cad = _read_geometry(args.input)
+    if is_cad:
+        from .adapters import ocp
+
+        geometry = ocp.read_file(geometry)  # once, for the estimate and the mesh
     size = read_size_field(args.size_field) if args.size_field else args.size
-    options = {"errors": args.errors, "max_elements": args.max_elements}
+    limit = args.max_elements if args.max_elements is not None else CLI_MAX_ELEMENTS
+    options = {"errors": args.errors, "max_elements": limit}
     if args.feature_angle is not None:
         options["feature_angle"] = args.feature_angle
     if args.workers is not None:
         options["workers"] = args.workers
 
-    bar = _progress_bar(is_cad and sys.stderr.isatty() and not args.quiet)
-    executor = None
-    if bar is not None:
-        # cadquad.mesh hands the faces to an executor: one that ticks the bar per
-        # face, running them here or in a process pool of --workers processes
-        inner = None
-        if args.workers is not None and args.workers > 1:
-            from concurrent.futures import ProcessPoolExecutor
+    # say what is about to happen before it happens: a size in the wrong units
+    # shows here as millions of quads, not as minutes of silence
+    est = estimate(geometry, size)
+    unit = "faces" if is_cad else "polygons"
+    n = est["faces"]
+    at = f"size {args.size:g}" if args.size_field is None else f"the sizes of {args.size_field}"
+    skipped = f" ({est['skipped']} non-planar skipped)" if est["skipped"] else ""
+    if not args.quiet:
+        print(
+            f"cadquad: {Path(args.input).name}: {n} {unit if n != 1 else unit[:-1]}{skipped}, "
+            f"{_extent(est['extent'])}; about {est['quads']:,.0f} quads at {at}",
+            file=sys.stderr,
+        )
+    if est["quads"] > limit:
+        if args.max_elements is None:
+            raise TooManyElementsError(
+                f"about {est['quads']:,.0f} quads estimated at {at} on a model of "
+                f"{_extent(est['extent'])}, more than {CLI_MAX_ELEMENTS:,} (is the size in the "
+                f"model's units?); give --max-elements {math.ceil(est['quads']):d} or more "
+                "to mesh it anyway"
+            )
+        raise TooManyElementsError(
+            f"about {est['quads']:,.0f} quads estimated at {at}, more than --max-elements "
+            f"{limit:,}; use a larger size or raise --max-elements"
+        )
 
-            inner = ProcessPoolExecutor(max_workers=args.workers)
-        executor = ProgressExecutor(bar, inner)
-        options.pop("workers", None)
-        options["executor"] = executor
+    bar = _progress_bar(sys.stderr.isatty(), unit) if not args.quiet else None
+    progress = None if args.quiet else Progress(unit, bar)
     try:
         # the library warns (skipped non-planar faces, ...); a command says it in one line
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            mesh = cadquad.mesh(geometry, size, **options)
+            mesh = cadquad.mesh(geometry, size, progress=progress, **options)
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if bar is not None:
-            bar.close()
+        if progress is not None:
+            progress.close()
     if not args.quiet:
         for w in caught:
             print(f"cadquad: warning: {w.message}", file=sys.stderr)
@@ -515,9 +573,9 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument(
         "--max-elements",
         type=_positive_int,
-        default=2_000_000,
         metavar="N",
-        help="refuse sizes asking for more quads than this (default 2000000)",
+        help=f"refuse sizes asking for more quads than this (default {CLI_MAX_ELEMENTS}: "
+        "a larger mesh needs it given)",
     )
     m.add_argument(
         "--feature-angle",
@@ -525,7 +583,9 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DEG",
         help="boundary turns sharper than this are corners (default 30)",
     )
-    m.add_argument("-q", "--quiet", action="store_true", help="print no summary, no progress")
+    m.add_argument(
+        "-q", "--quiet", action="store_true", help="print no estimate, no progress, no summary"
+    )
     m.set_defaults(func=_cmd_mesh, subparser=m)
 
     i = sub.add_parser(

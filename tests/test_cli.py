@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import io
 import json
+import re
 import subprocess
 import sys
-from concurrent.futures import ThreadPoolExecutor
+import time
 
 import numpy as np
 import pytest
 
-from cadquad._cli import ProgressExecutor, main, read_polygons, read_size_field
+import cadquad._cli as cli
+from cadquad._cli import Progress, main, read_polygons, read_size_field
 
 PLATE = {"type": "Polygon", "coordinates": [[[0, 0], [2, 0], [2, 1], [0, 1], [0, 0]]]}
 
@@ -151,7 +154,7 @@ def test_size_field_csv_and_npz(plate_json, tmp_path, capsys):
         main(["mesh", str(plate_json), "--size-field", str(csv), "-o", str(tmp_path / "a.vtu")])
         == 0
     )
-    n_graded = int(capsys.readouterr().err.split()[0])
+    n_graded = int(capsys.readouterr().err.splitlines()[-1].split()[0])
     npz = tmp_path / "bg.npz"
     np.savez(
         npz,
@@ -165,7 +168,7 @@ def test_size_field_csv_and_npz(plate_json, tmp_path, capsys):
         main(["mesh", str(plate_json), "--size-field", str(npz), "-o", str(tmp_path / "b.vtu")])
         == 0
     )
-    n_bg = int(capsys.readouterr().err.split()[0])
+    n_bg = int(capsys.readouterr().err.splitlines()[-1].split()[0])
     # graded from 0.1 to 0.4: more quads than a uniform 0.4, fewer than a uniform 0.1
     assert 2 / 0.4**2 < n_graded < 2 / 0.1**2
     assert 2 / 0.4**2 < n_bg < 2 / 0.1**2
@@ -263,8 +266,8 @@ def test_meshing_errors_exit_1(plate_json, tmp_path, capsys):
     assert (
         main(["mesh", str(plate_json), "--size", "0.001", "--max-elements", "1000", "-o", out]) == 1
     )
-    err = capsys.readouterr().err
-    assert err.startswith("cadquad: error: ") and "max_elements" in err
+    err = capsys.readouterr().err.splitlines()
+    assert err[-1].startswith("cadquad: error: ") and "--max-elements 1,000" in err[-1]
     assert main(["mesh", str(plate_json), "--size", "0.5", "-o", str(tmp_path / "o.xyz")]) == 1
     assert "known formats" in capsys.readouterr().err
 
@@ -312,29 +315,129 @@ def test_exit_codes_of_a_real_process(plate_json, tmp_path):
 class FakeBar:
     def __init__(self):
         self.n = 0
+        self.total = None
 
     def update(self, k):
         self.n += k
 
+    def close(self):
+        pass
 
-@pytest.mark.parametrize("inner", [None, "threads"])
-def test_progress_executor_counts_faces(inner):
-    bar = FakeBar()
-    pool = ThreadPoolExecutor(2) if inner else None
-    ex = ProgressExecutor(bar, pool)
-    assert list(ex.map(lambda x: x * x, range(5))) == [0, 1, 4, 9, 16]
-    ex.shutdown()
-    assert bar.n == 5
-    fut = ProgressExecutor(bar).submit(lambda: 1 / 0)
-    with pytest.raises(ZeroDivisionError):
-        fut.result()
-    assert bar.n == 6
+
+def progress_lines(err):
+    """(done, total, unit) of each plain progress line."""
+    return [
+        (int(m.group(1)), int(m.group(2)), m.group(3))
+        for m in re.finditer(r"^cadquad: meshed (\d+)/(\d+) (\w+), \d+ s$", err, re.M)
+    ]
+
+
+def test_estimate_is_printed_before_meshing(plate_json, tmp_path, capsys, monkeypatch):
+    import cadquad
+
+    seen = []
+    real_mesh = cadquad.mesh
+
+    def spy(*a, **k):
+        seen.append(capsys.readouterr().err)  # what was printed before meshing began
+        return real_mesh(*a, **k)
+
+    monkeypatch.setattr(cadquad, "mesh", spy)
+    assert main(["mesh", str(plate_json), "--size", "0.25", "-o", str(tmp_path / "p.vtu")]) == 0
+    assert seen == ["cadquad: plate.geojson: 1 polygon, 2 x 1; about 32 quads at size 0.25\n"]
+    assert capsys.readouterr().err.startswith("32 quads, 45 nodes")  # the summary, after
+    assert main(["mesh", str(plate_json), "--size", "0.25", "--report", "-q"]) == 0
+    assert seen[1] == "" and capsys.readouterr().err == ""  # -q: no estimate, no summary
+
+
+def test_units_trap_stops_before_meshing(plate_json, tmp_path, capsys, monkeypatch):
+    """A size in the wrong units (2,000,000 quads) stops at once, saying how to go on."""
+
+    def no_meshing(*a, **k):
+        raise AssertionError("cadquad.mesh was called")
+
+    monkeypatch.setattr("cadquad.mesh", no_meshing)
+    out = tmp_path / "p.inp"
+    assert main(["mesh", str(plate_json), "--size", "0.001", "-o", str(out)]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert err[0] == "cadquad: plate.geojson: 1 polygon, 2 x 1; about 2,000,000 quads at size 0.001"
+    assert err[1].startswith("cadquad: error: about 2,000,000 quads estimated at size 0.001")
+    assert "more than 500,000" in err[1] and "--max-elements 2000000 or more" in err[1]
+    assert len(err) == 2 and not out.exists()
+
+
+def test_max_elements_lets_a_large_mesh_through(plate_json, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli, "CLI_MAX_ELEMENTS", 20)  # 32 quads is "large" here
+    argv = ["mesh", str(plate_json), "--size", "0.25", "-o", str(tmp_path / "p.inp")]
+    assert main(argv) == 1
+    assert "give --max-elements 32 or more" in capsys.readouterr().err
+    assert main(argv + ["--max-elements", "31"]) == 1
+    assert "more than --max-elements 31; use a larger size" in capsys.readouterr().err
+    assert main(argv + ["--max-elements", "32"]) == 0
+    assert read_inp_counts(tmp_path / "p.inp")[1] == 32
 
 
 def test_no_progress_bar_when_stderr_is_not_a_terminal(plate_json, tmp_path, capsys):
     assert main(["mesh", str(plate_json), "--size", "0.5", "-o", str(tmp_path / "p.vtu")]) == 0
     err = capsys.readouterr().err
-    assert "meshing" not in err and "\r" not in err
+    assert "\r" not in err and "meshing:" not in err  # no tqdm bar
+    assert progress_lines(err) == []  # a quick run prints no progress lines
+
+
+def test_progress_lines_without_a_terminal(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cli, "PROGRESS_EVERY", 0.0)  # a line at every step
+    two = {
+        "type": "MultiPolygon",
+        "coordinates": [PLATE["coordinates"], [[[3, 0], [4, 0], [4, 1], [3, 0]]]],
+    }
+    path = write_json(tmp_path / "two.geojson", two)
+    assert main(["mesh", str(path), "--size", "0.25", "-o", str(tmp_path / "t.vtu")]) == 0
+    lines = progress_lines(capsys.readouterr().err)
+    assert {(d, t) for d, t, _ in lines} >= {(0, 2), (1, 2), (2, 2)}
+    assert {u for *_, u in lines} == {"polygons"}
+    assert [d for d, *_ in lines] == sorted(d for d, *_ in lines)
+
+
+def test_progress_heartbeat_while_one_step_takes_long():
+    out = io.StringIO()
+    p = Progress("faces", every=0.05, stream=out)
+    try:
+        time.sleep(0.4)  # no step finishes, as when one large face takes minutes
+        p(0, 3)
+        time.sleep(0.4)
+    finally:
+        p.close()
+    text = out.getvalue()
+    assert "cadquad: preparing the faces, 0 s" in text
+    assert (0, 3, "faces") in progress_lines(text)
+    n = text.count("\n")
+    time.sleep(0.2)
+    assert out.getvalue().count("\n") == n  # closed: the heartbeat has stopped
+
+
+def test_progress_moves_a_bar_on_a_terminal():
+    bar = FakeBar()
+    out = io.StringIO()
+    p = Progress("faces", bar, every=0.0, stream=out)
+    for k in range(4):
+        p(k, 3)
+    p.close()
+    assert (bar.n, bar.total) == (3, 3) and out.getvalue() == ""
+
+
+def test_real_process_prints_estimate_and_stops_on_the_units_trap(plate_json, tmp_path):
+    run = [sys.executable, "-m", "cadquad._cli", "mesh", str(plate_json), "-o", "p.inp"]
+    ok = subprocess.run(run + ["--size", "0.25"], capture_output=True, text=True, cwd=tmp_path)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stderr.splitlines()[0].endswith("about 32 quads at size 0.25")
+    t0 = time.monotonic()
+    big = subprocess.run(run + ["--size", "0.0001"], capture_output=True, text=True, cwd=tmp_path)
+    assert big.returncode == 1
+    assert big.stderr.splitlines()[-1].startswith(
+        "cadquad: error: about 200,000,000 quads estimated"
+    )
+    assert "Traceback" not in big.stderr
+    assert time.monotonic() - t0 < 60  # stopped before meshing (meshing would take hours)
 
 
 # -- CAD files ------------------------------------------------------------------------
@@ -390,9 +493,8 @@ def test_progress_bar_ticks_once_per_cad_face(box_step, tmp_path, monkeypatch, w
 
     bars = []
 
-    def fake_bar(enabled):
+    def fake_bar(enabled, unit):
         bars.append(FakeBar() if enabled else None)
-        bars[-1] and setattr(bars[-1], "close", lambda: None)
         return bars[-1]
 
     monkeypatch.setattr(cli, "_progress_bar", fake_bar)
@@ -400,6 +502,20 @@ def test_progress_bar_ticks_once_per_cad_face(box_step, tmp_path, monkeypatch, w
     argv = ["mesh", str(box_step), "--size", "1", "-o", str(tmp_path / "b.vtu")]
     assert main(argv + (["--workers", str(workers)] if workers else [])) == 0
     assert bars[0] is not None and bars[0].n == 6  # the six planar faces of the box
+    assert bars[0].total == 6
+
+
+def test_cad_progress_lines_and_estimate(box_step, tmp_path, capsys, monkeypatch):
+    pytest.importorskip("cadquad.adapters.ocp")
+    monkeypatch.setattr(cli, "PROGRESS_EVERY", 0.0)
+    assert main(["mesh", str(box_step), "--size", "1", "-o", str(tmp_path / "b.vtu")]) == 0
+    err = capsys.readouterr().err
+    assert err.splitlines()[0] == (
+        "cadquad: box.step: 6 faces (1 non-planar skipped), 10 x 6 x 4; about 242 quads at size 1"
+    )
+    lines = progress_lines(err)
+    assert {(d, t) for d, t, _ in lines} >= {(k, 6) for k in range(7)}
+    assert {u for *_, u in lines} == {"faces"}
 
 
 def test_console_script(plate_json, tmp_path):

@@ -152,3 +152,31 @@ def test_build123d_warning_points_at_the_callers_line():
         bda.mesh(part, size=0.5)
     w = _skipped_face_warning(record)
     assert (w.filename, w.lineno) == (__file__, line)
+
+
+# -- progress callback ----------------------------------------------------------------
+
+
+def test_progress_callback_counts_polygons_and_cad_faces():
+    from shapely.geometry import MultiPolygon
+
+    calls = []
+    cadquad.mesh(
+        MultiPolygon([box(0, 0, 1, 1), box(2, 0, 3, 1), box(4, 0, 5, 1)]),
+        size=0.25,
+        progress=lambda d, t: calls.append((d, t)),
+    )
+    assert calls == [(0, 3), (1, 3), (2, 3), (3, 3)]
+    bd = pytest.importorskip("build123d")
+    # a plate with two slots: top and bottom are located copies of one kernel face,
+    # meshed once and copied; each counts
+    part = (
+        bd.Box(6, 3, 1) - bd.Pos(-1.5, 0, 0) * bd.Box(1, 1, 2) - bd.Pos(1.5, 0, 0) * bd.Box(1, 1, 2)
+    )
+    for workers in (None, 2):
+        calls = []
+        mesh = cadquad.mesh(
+            part, size=0.5, workers=workers, progress=lambda d, t, c=calls: c.append((d, t))
+        )
+        n = len(mesh.faces)
+        assert calls == [(k, n) for k in range(n + 1)], (workers, calls)
