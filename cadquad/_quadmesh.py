@@ -83,7 +83,8 @@ class FaceMesh:
 
     def __repr__(self) -> str:
         # the dataclass default prints every array in full (14 KB for a small face)
-        o, n = (", ".join(f"{float(c):.4g}" for c in v) for v in (self.origin, self.normal))
+        # + 0.0 prints -0.0 as 0
+        o, n = (", ".join(f"{float(c) + 0.0:.4g}" for c in v) for v in (self.origin, self.normal))
         return (
             f"FaceMesh(face_id={self.face_id}, nodes={len(self.nodes)}, quads={len(self.quads)}, "
             f"plane origin=({o}) normal=({n}))"

@@ -21,7 +21,10 @@ grid; the few irregular nodes (valence 3 or 5) gather around the hole, where
 the grid has to turn.
 
 Run it with ``python examples/01_plate_with_hole.py``; it writes
-``examples/output/01_plate_with_hole.png`` (or into ``$CADQUAD_EXAMPLES_OUT``).
+``examples/output/01_plate_with_hole.png`` (or into ``$CADQUAD_EXAMPLES_OUT``)
+and asserts that the mesh is all quads, none inverted, covering the plate's
+area to 0.2 %, with every corner between 37 and 143 degrees (scaled Jacobian
+above 0.6) and 99 % of the edges within a factor sqrt(2) of the size.
 """
 
 import os
@@ -58,10 +61,13 @@ cadquad.plot(mesh, color_by="scaled_jacobian", path=path, figsize=(9, 5))
 print(f"wrote {path}")
 
 # -- 5. what this example promises ---------------------------------------------
+# Bounds with a margin, not the values of one run (the table printed above has
+# those). A scaled Jacobian is the sine of a corner angle: above 0.6 means every
+# corner lies between 37 and 143 degrees.
 assert mesh.quads.shape[1] == 4 and len(mesh.quads) > 4000  # all quads, ~2/0.02^2
 assert report.inverted == 0
 assert (area > 0).all()
 assert abs(area.sum() - plate.area) < 2e-3 * plate.area
-assert report.sj_min > 0.6, report.sj_min  # measured 0.688
-assert report.sj_p1 > 0.85, report.sj_p1  # measured 0.911
-assert report.size_in_range > 0.99, report.size_in_range  # measured 0.999
+assert report.sj_min > 0.6, report.sj_min  # every corner of every quad in 37-143 degrees
+assert report.sj_p1 > 0.85, report.sj_p1  # 99 % of the quads: all corners in 58-122 degrees
+assert report.size_in_range > 0.99, report.size_in_range  # 99 % of edges in [h/√2, √2 h]

@@ -39,7 +39,7 @@ def test_face_repr_shows_the_plane_frame():
         [1, 1, 2, 2],
         [0.0, 1.0, 0.0, 1.0],
         origin=[10.0, -2.5, 1 / 3],
-        normal=[0.0, -1.0, 0.0],
+        normal=[-0.0, -1.0, 0.0],  # a -0 prints as 0
     )
     assert repr(face) == (
         "FaceMesh(face_id=3, nodes=4, quads=1, plane origin=(10, -2.5, 0.3333) normal=(0, -1, 0))"
