@@ -4,6 +4,18 @@ Without an ``ax``, :func:`plot` draws on a fresh :class:`matplotlib.figure.Figur
 (not through ``pyplot``), so it needs no display, leaves pyplot's state and
 backend alone and never opens a window. In a notebook, show the result with
 ``ax.figure``.
+
+3-D shells: matplotlib has no depth buffer; it paints the polygons of a
+collection from far to near by their mean depth (the painter's algorithm),
+which lets the inside of a far wall show through a near one where quads of
+different sizes meet. A closed shell needs no such luck: the nearest surface
+along any line of sight faces the viewer, so every quad that faces away from
+the viewer (its outward normal pointing away) is painted first, and then the
+quads that face the viewer, far to near. That is decided again at every
+draw, from the projected orientation of each quad, so a rotated view stays
+right. Each quad is also shaded by the angle between its normal and a light
+near the eye (Lambert), so that faces in different directions can be told
+apart when they have the same colour.
 """
 
 from __future__ import annotations
@@ -39,6 +51,62 @@ def _values(mesh, color_by):
     if color_by == "face":
         return np.asarray(mesh.face_ids)
     return cell_quality(mesh)[color_by]
+
+
+#: Lambert shading: a quad lit at angle θ keeps ``AMBIENT + (1 - AMBIENT) |cos θ|`` of
+#: its colour and is lightened towards white by ``HIGHLIGHT cos² θ`` (dark colours of a
+#: colour map, like the green of a good scaled Jacobian, would show no shading otherwise)
+AMBIENT = 0.45
+HIGHLIGHT = 0.3
+
+
+def _shell_collection_class():
+    """A ``Poly3DCollection`` that paints back-facing quads before front-facing ones."""
+    from matplotlib.collections import PolyCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    class ShellCollection(Poly3DCollection):
+        def do_3d_projection(self):
+            z = super().do_3d_projection()  # far to near by mean depth
+            try:
+                paths = self.get_paths()
+                xy = np.array([p.vertices[:4] for p in paths])
+                face2d, edge2d = self._facecolors2d, self._edgecolors2d
+            except (AttributeError, ValueError):  # another matplotlib: keep its order
+                return z
+            if xy.ndim != 3 or xy.shape[1] != 4:
+                return z
+            # twice the signed area: > 0 where the counter-clockwise quad faces the viewer
+            x, y = xy[..., 0], xy[..., 1]
+            area = np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1)
+            order = np.argsort(area > 0, kind="stable")  # back first, each far to near
+            self.draw_order = order  # for tests: draw position -> position in the far-to-near list
+            PolyCollection.set_verts(self, xy[order], self._closed)
+            if len(face2d) == len(order):
+                self._facecolors2d = face2d[order]
+            if len(edge2d) == len(order):
+                self._edgecolors2d = edge2d[order]
+            return z
+
+    return ShellCollection
+
+
+def _view_direction(ax) -> np.ndarray:
+    """Unit vector from the scene towards the eye of a 3-D Axes."""
+    el, az = np.radians(ax.elev), np.radians(ax.azim)
+    return np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+
+
+def _lambert(colors: np.ndarray, corners: np.ndarray, light: np.ndarray) -> np.ndarray:
+    """``colors`` (M, 4) darkened by the angle between each quad's normal and ``light``."""
+    n = np.cross(corners[:, 2] - corners[:, 0], corners[:, 3] - corners[:, 1])
+    length = np.linalg.norm(n, axis=1)
+    cos = np.abs(n @ light) / np.where(length > 0, length, 1.0)
+    cos = np.where(length > 0, cos, 1.0)[:, None]
+    out = np.array(colors, dtype=np.float64)
+    rgb = out[:, :3] * (AMBIENT + (1.0 - AMBIENT) * cos)
+    out[:, :3] = rgb + (1.0 - rgb) * HIGHLIGHT * cos**2
+    return out
 
 
 def plot(
@@ -160,10 +228,20 @@ def plot(
         facecolors = "#dbe6f2"
 
     if draw_3d:
-        from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+        from matplotlib.colors import to_rgba_array
 
-        coll = Poly3DCollection(
-            pts[quads], facecolors=facecolors, edgecolors=edgecolor, linewidths=linewidth
+        corners = pts[quads]
+        # light from above the eye and a little to its left, as in a studio
+        eye = _view_direction(ax)
+        left = np.cross([0.0, 0.0, 1.0], eye)
+        light = eye + 0.5 * np.array([0.0, 0.0, 1.0]) + 0.3 * left
+        light /= np.linalg.norm(light)
+        rgba = to_rgba_array(facecolors)
+        if len(rgba) == 1:
+            rgba = np.repeat(rgba, len(quads), axis=0)
+        shaded = _lambert(rgba, corners, light)
+        coll = _shell_collection_class()(
+            corners, facecolors=shaded, edgecolors=edgecolor, linewidths=linewidth
         )
         ax.add_collection3d(coll)
         used = pts[np.unique(quads)] if len(quads) else pts
@@ -175,6 +253,12 @@ def plot(
             ax.set_ylim(mid[1] - span[1] / 2, mid[1] + span[1] / 2)
             ax.set_zlim(mid[2] - span[2] / 2, mid[2] + span[2] / 2)
             ax.set_box_aspect(tuple(span))  # equal scale along x, y, z
+            from matplotlib.ticker import MaxNLocator
+
+            for axis, side in zip((ax.xaxis, ax.yaxis, ax.zaxis), span / span.max()):
+                # ticks in proportion to the axis' length: on the short side of a flat
+                # part five labels would run into each other
+                axis.set_major_locator(MaxNLocator(int(np.clip(round(5 * side), 1, 5))))
         ax.set_xlabel("x")
         ax.set_ylabel("y")
         ax.set_zlabel("z")
@@ -197,7 +281,12 @@ def plot(
         from matplotlib.cm import ScalarMappable
 
         sm = ScalarMappable(norm=norm, cmap=cm)
-        ax.figure.colorbar(sm, ax=ax, label=name or "value", shrink=0.8)
+        # a 3-D Axes draws its z tick labels right of its box, where a colour bar
+        # at the default distance would sit on them
+        pad = 0.12 if draw_3d else 0.05
+        ax.figure.colorbar(
+            sm, ax=ax, label=name or "value", shrink=0.7 if draw_3d else 0.8, pad=pad
+        )
     if title is None:
         title = f"{len(quads)} quads" + (f", {name.replace('_', ' ')}" if name else "")
     ax.set_title(title)

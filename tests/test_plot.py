@@ -117,9 +117,19 @@ def test_3d_shell_is_drawn_in_3d(tmp_path):
     assert len(colls) == 1
     assert ax.get_zlim()[0] <= 0 and ax.get_zlim()[1] >= 1
     assert (tmp_path / "cube.png").stat().st_size > 1000
-    np.testing.assert_allclose(
-        colls[0].get_facecolor()[:, :3], [mpl.colormaps["RdYlGn"](1.0)[:3]] * 6, atol=1e-6
-    )
+    # every quad has the colour of its value, lit (Lambert): a brightness factor of the
+    # colour map's colour, then a lightening towards white, the same on all channels
+    colors = colls[0].get_facecolor()[:, :3]
+    base = np.array(mpl.colormaps["RdYlGn"](1.0)[:3])
+    assert len(colors) == 6
+    for c in colors:
+        # c = k b + (1 - k b) w for one k in [AMBIENT, 1] and one w in [0, HIGHLIGHT]
+        w = c[0]  # the red channel of this green is 0, so all its light is the highlight
+        k = (c[1:] - w) / ((1 - w) * base[1:])
+        np.testing.assert_allclose(k[0], k[1], rtol=1e-6)
+        assert 0.4 < k[0] <= 1.0 and 0 <= w <= 0.3
+    # three sides of the cube face the eye, lit differently: one can tell them apart
+    assert len({round(float(c[1]), 3) for c in colors}) >= 3
 
 
 def test_3d_mesh_needs_3d_axes():
@@ -157,3 +167,101 @@ def test_real_mesh_picture(tmp_path):
     ax = cadquad.plot(m, color_by="size_ratio", path=tmp_path / "plate.png")
     assert len(ax.collections[0].get_paths()) == m.n_quads
     assert (tmp_path / "plate.png").stat().st_size > 10_000
+
+
+def long_bar(n=20, length=20.0):
+    """A closed 1 x length x 1 box along y, outward quads; the top cut into n quads along y.
+
+    Returns the mesh and, per quad, its outward normal.
+    """
+    L = length
+    faces = {
+        (0, 0, -1): [[0, 0, 0], [0, L, 0], [1, L, 0], [1, 0, 0]],
+        (0, -1, 0): [[0, 0, 0], [1, 0, 0], [1, 0, 1], [0, 0, 1]],
+        (0, 1, 0): [[0, L, 0], [0, L, 1], [1, L, 1], [1, L, 0]],
+        (-1, 0, 0): [[0, 0, 0], [0, 0, 1], [0, L, 1], [0, L, 0]],
+        (1, 0, 0): [[1, 0, 0], [1, L, 0], [1, L, 1], [1, 0, 1]],
+    }
+    ys = np.linspace(0, L, n + 1)
+    top = [[[0, a, 1], [1, a, 1], [1, b, 1], [0, b, 1]] for a, b in zip(ys[:-1], ys[1:])]
+    quads = [(np.array(q, float), np.array(nrm, float)) for nrm, q in faces.items()]
+    quads += [(np.array(q, float), np.array([0.0, 0.0, 1.0])) for q in top]
+    pts = np.concatenate([q for q, _ in quads])
+    for q, nrm in quads:  # counter-clockwise about the outward normal, as cadquad's are
+        assert np.cross(q[2] - q[0], q[3] - q[1]) @ nrm > 0
+    mesh = QuadMesh(pts, np.arange(len(pts)).reshape(-1, 4), np.zeros(len(quads), int))
+    return mesh, np.array([nrm for _, nrm in quads])
+
+
+def drawn_order(ax, mesh):
+    """Index of the quad drawn at each position (matched by projected vertices)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from mpl_toolkits.mplot3d import proj3d
+
+    FigureCanvasAgg(ax.figure).draw()
+    corners = mesh.points[mesh.quads]
+    x, y, _ = proj3d.proj_transform(*corners.reshape(-1, 3).T, ax.M)
+    projected = np.column_stack([x, y]).reshape(-1, 4, 2)
+    drawn = np.array([p.vertices[:4] for p in ax.collections[0].get_paths()])
+    dist = np.abs(drawn[:, None] - projected[None]).max(axis=(2, 3))
+    order = dist.argmin(1)
+    assert dist.min(1).max() < 1e-9 and len(set(order.tolist())) == len(order)
+    return order
+
+
+@pytest.mark.parametrize("ortho", [False, True], ids=["persp", "ortho"])
+@pytest.mark.parametrize("azim", [-60.0, 30.0, 120.0])
+def test_3d_quads_facing_away_are_drawn_first(azim, ortho):
+    """The far end of a long top must not be painted over by the side behind it.
+
+    By mean depth, the far quads of the top lie behind the centre of the (back-facing)
+    left side, so painting far to near would put that side over them.
+    """
+    from matplotlib.figure import Figure
+
+    mesh, normals = long_bar()
+    ax = Figure().add_subplot(projection="3d")
+    ax.view_init(elev=30, azim=azim)
+    if ortho:
+        ax.set_proj_type("ortho")
+    cadquad.plot(mesh, ax=ax)
+    el, az = np.radians(30.0), np.radians(azim)
+    eye = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    front = normals @ eye > 0
+    assert front.sum() == 20 + 2 and (~front).sum() == 3  # top and two sides; three hidden
+    order = drawn_order(ax, mesh)
+    faces_eye = front[order]
+    last_back = np.flatnonzero(~faces_eye).max()
+    first_front = np.flatnonzero(faces_eye).min()
+    assert last_back < first_front, f"drawn: {faces_eye.astype(int)}"
+    if ortho:  # the quads facing the eye are still painted far to near among themselves
+        depth = mesh.points[mesh.quads].mean(1) @ eye
+        assert np.all(np.diff(depth[order][faces_eye]) >= -1e-9)
+
+
+@pytest.mark.parametrize("shape", ["cube", "bar", "walls"])
+def test_3d_colour_bar_sits_clear_of_the_axis_labels(shape):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    mesh = cube_shell() if shape == "cube" else long_bar()[0]
+    if shape == "walls":  # the proportions and numbers of a house's walls, in mm
+        pts = mesh.points * [14400, 2600 / 20, 7100] - [2000, 0, 7100]
+        mesh = mesh.with_points(pts)
+    ax = cadquad.plot(mesh, color_by="scaled_jacobian")
+    fig = ax.figure
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    bar = fig.axes[1].get_tightbbox(renderer)  # the colour bar with its ticks and label
+    texts = [t for axis in (ax.xaxis, ax.yaxis, ax.zaxis) for t in axis.get_ticklabels()]
+    texts += [ax.xaxis.label, ax.yaxis.label, ax.zaxis.label]
+    texts = [t for t in texts if t.get_visible() and t.get_text()]
+    assert len(texts) >= 6
+    hits = [t.get_text() for t in texts if t.get_window_extent(renderer).overlaps(bar)]
+    assert not hits, f"drawn over the colour bar: {hits}"
+    # nor do the tick labels of one axis run into each other
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
+        tb = [t.get_window_extent(renderer) for t in axis.get_ticklabels() if t.get_text()]
+        assert not any(a.overlaps(b) for i, a in enumerate(tb) for b in tb[i + 1 :]), [
+            t.get_text() for t in axis.get_ticklabels()
+        ]
