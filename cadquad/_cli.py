@@ -25,6 +25,13 @@ Size field files (``--size-field``)
     become :class:`cadquad.BoundarySizes` (interpolated by inverse distance
     squared).
 
+What ``cadquad mesh`` says on stderr (nothing with ``-q``): first the
+estimate (faces, bounding box, estimated quads), before any meshing, so that
+a size in the wrong units shows at once; then progress (a tqdm bar on a
+terminal, otherwise a plain line every ``PROGRESS_EVERY`` seconds); then the
+library's warnings and a summary. Above ``CLI_MAX_ELEMENTS`` (500,000)
+estimated quads it stops before meshing unless ``--max-elements`` is given.
+
 Exit status: 0 on success, 2 for bad usage, 1 when meshing or reading fails
 (the message ``cadquad: error: ...`` on stderr; ``--debug`` adds the
 traceback).
