@@ -98,6 +98,14 @@ class FaceOptions:
     retry_quality: float = 0.75
     mapped: bool = True
 
+    def __post_init__(self):
+        # asked for explicitly, a missing numba is the user's to fix (an extra to
+        # install), not a meshing failure that errors="skip" would file under a face
+        if self.compiled:
+            from ._kernels import require_kernels
+
+            require_kernels()
+
 
 _TALLY = {True: 0, False: 0}
 

@@ -32,7 +32,7 @@ import os
 import subprocess
 import sys
 
-__all__ = ["get_kernels", "auto_kernels", "cache_is_warm"]
+__all__ = ["get_kernels", "require_kernels", "auto_kernels", "cache_is_warm"]
 
 log = logging.getLogger("cadquad")
 
@@ -73,6 +73,23 @@ def get_kernels():
 
     _KERNELS = _kernels_nb
     return _KERNELS
+
+
+def require_kernels():
+    """The compiled kernels, or :class:`~cadquad.DependencyError` saying how to get them."""
+    kernels = get_kernels()
+    if kernels is None:
+        from ._errors import DependencyError
+
+        if os.environ.get("CADQUAD_NO_NUMBA"):
+            raise DependencyError(
+                "compiled=True, but CADQUAD_NO_NUMBA is set: unset it, or use compiled=None"
+            )
+        raise DependencyError(
+            "compiled=True needs numba: pip install 'cadquad[fast]' "
+            "(or use compiled=None, which falls back to the numpy reference)"
+        )
+    return kernels
 
 
 def cache_is_warm() -> bool:
