@@ -203,6 +203,8 @@ def _collect(
                 n = nmin
             nA = gap + n
             nB = N - gap + n
+            if nA >= N or nB >= N:
+                continue  # no progress (see _split._scan)
             if not relax:
                 ibA = cbad[j] - cbad[i + 1]
                 ibB = cbad[N] - (cbad[j + 1] - cbad[i])
@@ -1435,3 +1437,40 @@ def swap_pass(quads, xy, fix, dev, e, owner, pairs, cand, cg):
         dev[hexa[s + 3]] += 1
         changed = True
     return changed
+
+
+@nb.njit(cache=True)
+def smooth_iterations(
+    P, quads, h, cnodes, cptr, ptr, inc, w, tol, free, active, it0, it1, eps_tangle, eps_flat
+):
+    """Sweeps ``it0 .. it1 - 1`` of the loop of ``_smooth.smooth_points``.
+
+    Returns ``(next sweep, converged)``; ``active`` is updated in place.
+    """
+    M = quads.shape[0]
+    hq2 = np.empty(M)
+    for it in range(it0, it1):
+        for q in range(M):
+            m = (((0.0 + h[quads[q, 0]]) + h[quads[q, 1]]) + h[quads[q, 2]]) + h[quads[q, 3]]
+            m = m / 4.0
+            hq2[q] = m * m
+        smin = min_corner_det(P, quads, hq2)
+        delta = np.sqrt(eps_tangle * (eps_tangle - smin)) if smin < eps_flat else 0.0
+        if delta > 0:
+            for v in range(free.shape[0]):
+                active[v] = free[v]
+        moved = 0.0
+        wake = np.zeros(P.shape[0], dtype=np.bool_)
+        for c in range(cptr.shape[0] - 1):
+            mv = sweep_color(
+                P, quads, hq2, h, cnodes[cptr[c] : cptr[c + 1]], ptr, inc, w, delta, active,
+                wake, tol,
+            )  # fmt: skip
+            moved = max(moved, mv)
+        any_active = False
+        for v in range(free.shape[0]):
+            active[v] = wake[v] and free[v]
+            any_active = any_active or active[v]
+        if (moved < tol or not any_active) and delta == 0.0:
+            return it + 1, True
+    return it1, False

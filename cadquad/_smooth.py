@@ -154,12 +154,27 @@ def smooth_points(
     else:
         sets = [_ColorSet(c, quads, P) for c in colors]
     active = free.copy()
+    if kern is not None:
+        # the whole loop in one kernel call (per-call overhead dominated small
+        # faces), cut where h(x) is re-evaluated: after sweeps 1, 2, 4, 8, ...
+        cnodes = np.concatenate(colors) if colors else np.zeros(0, dtype=np.int64)
+        cptr = np.concatenate([[0], np.cumsum([len(c) for c in colors])]).astype(np.int64)
+        variable = size is not None and size.constant is None
+        it = 0
+        while it < iterations:
+            stop = min(iterations, max(1, 2 * it)) if variable else iterations
+            it, done = kern.smooth_iterations(
+                P, quads, h, cnodes, cptr, ptr, inc, size_weight, tol, free, active,
+                it, stop, _EPS_TANGLE, _EPS_FLAT,
+            )  # fmt: skip
+            if done:
+                break
+            if variable:
+                h[free] = size(P[free])
+        return P
     for it in range(iterations):
         hq2 = (h[quads].mean(1)) ** 2
-        if kern is not None:
-            smin = float(kern.min_corner_det(P, quads, hq2))
-        else:
-            smin = float(_corner_terms(P[quads], hq2)[0].min())
+        smin = float(_corner_terms(P[quads], hq2)[0].min())
         # regularise while some corner is inverted or nearly flat: with the
         # pure barrier a node on a flat corner sees infinite energy on one side
         # and cannot move off it
@@ -168,19 +183,10 @@ def smooth_points(
             active = free.copy()  # while tangled, every node takes part
         moved = 0.0
         wake = np.zeros(len(P), dtype=bool)
-        if kern is not None:
-            for c in colors:
-                moved = max(
-                    moved,
-                    kern.sweep_color(
-                        P, quads, hq2, h, c, ptr, inc, size_weight, delta, active, wake, tol
-                    ),
-                )
-        else:
-            for cs in sets:
-                moved = max(
-                    moved, _sweep_color(P, quads, hq2, h, cs, size_weight, delta, active, wake, tol)
-                )
+        for cs in sets:
+            moved = max(
+                moved, _sweep_color(P, quads, hq2, h, cs, size_weight, delta, active, wake, tol)
+            )
         if size is not None and size.constant is None and ((it + 1) & it) == 0:
             # h(x) follows the moved nodes after sweeps 1, 2, 4, 8, ...: nodes
             # move less and less, and a size field can be costly to evaluate

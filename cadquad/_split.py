@@ -479,6 +479,11 @@ class _Splitter:
             n = _parity_n(nstar, gap % 2, np.maximum(1, np.maximum(4 - gap, 4 - (N - gap))))
             nA = gap + n
             nB = N - gap + n
+            # both parts must have fewer nodes than the loop: otherwise a thin
+            # strip can be cut one quad at a time, each cut leaving a strip of
+            # as many nodes, forever (a line whose n exceeds the boundary's
+            # nodes between its ends, where the boundary is much finer than h)
+            ok &= (nA < N) & (nB < N)
             # a four-node part keeps the corners of its inner original nodes
             inner_bad_A = cbad[J] - cbad[I + 1]
             inner_bad_B = cbad[-1] - (cbad[J + 1] - cbad[I])

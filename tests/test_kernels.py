@@ -43,7 +43,7 @@ def test_split_kernel_matches_reference(name):
     np.testing.assert_array_equal(P0, P1)
 
 
-@pytest.mark.parametrize("name", NAMES[:4])
+@pytest.mark.parametrize("name", NAMES)
 def test_smooth_kernel_matches_reference(name):
     loops, sf = _loops(name)
     P, Q, h = split_loops(loops, sf)
