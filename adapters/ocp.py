@@ -28,6 +28,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import sys
 import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
@@ -47,12 +48,51 @@ from cadquad._parity import fix_global_parity
 from cadquad._quadmesh import FaceMesh, QuadMesh
 from cadquad._sizes import SizeFunction, as_size_function
 
+
+def _kernel_import_error(exc: ImportError) -> DependencyError:
+    """The DependencyError for a failed kernel import, naming its real cause.
+
+    Only a missing OCP gets the install hint: when OCP is there, the import
+    failed for another reason (a name this OCP version lacks, a broken shared
+    library), and ``pip install`` would change nothing.
+    """
+    import importlib.util
+
+    try:
+        installed = importlib.util.find_spec("OCP") is not None
+    except (ImportError, ValueError):  # a half-imported OCP in sys.modules
+        installed = "OCP" in sys.modules
+    if not installed:
+        return DependencyError(
+            "CAD input needs the OCP kernel, which is not installed: "
+            "pip install 'cadquad[cadquery]' or pip install 'cadquad[build123d]'"
+        )
+    return DependencyError(
+        f"CAD input needs the OCP kernel; OCP is installed ({_ocp_version()}) but cadquad "
+        f"could not load it: {exc}"
+    )
+
+
+def _ocp_version() -> str:
+    """``OCP <version>`` of the installed kernel, without importing it when it is broken."""
+    version = getattr(sys.modules.get("OCP"), "__version__", None)
+    if version is None:
+        from importlib import metadata
+
+        for dist in ("cadquery-ocp", "cadquery-ocp-novtk"):
+            try:
+                version = metadata.version(dist)
+                break
+            except metadata.PackageNotFoundError:
+                continue
+    return f"OCP {version}" if version else "OCP of unknown version"
+
+
 try:
     from OCP.BRep import BRep_Builder, BRep_Tool
     from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Surface
     from OCP.BRepGProp import BRepGProp
     from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
-    from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
     from OCP.GCPnts import GCPnts_AbscissaPoint, GCPnts_UniformAbscissa
     from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
     from OCP.GeomLib import GeomLib_IsPlanarSurface
@@ -60,16 +100,28 @@ try:
     from OCP.GProp import GProp_GProps
     from OCP.IFSelect import IFSelect_ReturnStatus
     from OCP.Poly import Poly_PolygonOnTriangulation, Poly_Triangle, Poly_Triangulation
-    from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal
     from OCP.TopAbs import TopAbs_IN, TopAbs_ON, TopAbs_Orientation, TopAbs_ShapeEnum
     from OCP.TopExp import TopExp
     from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Iterator, TopoDS_Shape, TopoDS_Vertex
-    from OCP.TopTools import TopTools_IndexedMapOfShape
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise DependencyError(
-        "CAD input needs the OCP kernel: pip install 'cadquad[cadquery]' "
-        "or pip install 'cadquad[build123d]'"
-    ) from exc
+
+    # OCP 8 (OCCT 8.0) binds the NCollection templates once, in OCP.collections, instead
+    # of each package's typedefs (TColStd_Array1OfReal, TopTools_IndexedMapOfShape, ...);
+    # the old names are kept here so the code below reads the same on both versions.
+    try:
+        from OCP.collections import Array1_double as TColStd_Array1OfReal
+        from OCP.collections import Array1_int as TColStd_Array1OfInteger
+        from OCP.collections import (
+            IndexedMap_TopoDS_Shape_TopTools_ShapeMapHasher as TopTools_IndexedMapOfShape,
+        )
+    except ModuleNotFoundError:  # OCP 7.x
+        from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal
+        from OCP.TopTools import TopTools_IndexedMapOfShape
+    try:
+        from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
+    except ImportError:  # OCCT 8.0 dropped it for IntTools_FClass2d, the same classifier
+        from OCP.IntTools import IntTools_FClass2d as BRepTopAdaptor_FClass2d
+except ImportError as exc:  # depends on the environment
+    raise _kernel_import_error(exc) from exc
 
 __all__ = ["mesh_shape", "attach", "describe", "as_shape", "read_file", "face_ids", "edge_ids"]
 
@@ -216,13 +268,13 @@ def _index_map(shape, kind) -> TopTools_IndexedMapOfShape:
 def face_ids(shape) -> dict[int, TopoDS_Shape]:
     """Faces of ``shape`` by cadquad face id (1-based, ``TopExp.MapShapes`` order)."""
     m = _index_map(as_shape(shape), _FACE)
-    return {k: TopoDS.Face_s(m.FindKey(k)) for k in range(1, m.Extent() + 1)}
+    return {k: TopoDS.Face(m.FindKey(k)) for k in range(1, m.Extent() + 1)}
 
 
 def edge_ids(shape) -> dict[int, TopoDS_Shape]:
     """Edges of ``shape`` by cadquad edge id (1-based, ``TopExp.MapShapes`` order)."""
     m = _index_map(as_shape(shape), _EDGE)
-    return {k: TopoDS.Edge_s(m.FindKey(k)) for k in range(1, m.Extent() + 1)}
+    return {k: TopoDS.Edge(m.FindKey(k)) for k in range(1, m.Extent() + 1)}
 
 
 # --------------------------------------------------------------------------------------
@@ -357,7 +409,7 @@ def _face_wires(face, emap) -> list[list[tuple[int, bool]]]:
         if w.ShapeType() != TopAbs_ShapeEnum.TopAbs_WIRE:
             continue
         uses = []
-        wexp = BRepTools_WireExplorer(TopoDS.Wire_s(w), face)
+        wexp = BRepTools_WireExplorer(TopoDS.Wire(w), face)
         while wexp.More():
             e = wexp.Current()
             # REVERSED: the wire walks the edge against its parameter
@@ -388,7 +440,7 @@ class _Model:
 
     def classify(self):
         for fid in range(1, self.fmap.Extent() + 1):
-            face = TopoDS.Face_s(self.fmap.FindKey(fid))
+            face = TopoDS.Face(self.fmap.FindKey(fid))
             frame, reason = _plane_frame(face)
             if frame is None:
                 self.skipped[fid] = reason
@@ -412,7 +464,7 @@ class _Model:
 
     def edge(self, eid) -> _Edge:
         if eid not in self.edges:
-            e = TopoDS.Edge_s(self.emap.FindKey(eid).Oriented(_FORWARD))
+            e = TopoDS.Edge(self.emap.FindKey(eid).Oriented(_FORWARD))
             v1, v2 = TopoDS_Vertex(), TopoDS_Vertex()
             TopExp.Vertices_s(e, v1, v2)
             if v1.IsNull() or v2.IsNull():
@@ -424,7 +476,7 @@ class _Model:
         return self.edges[eid]
 
     def vertex_point(self, vid) -> np.ndarray:
-        return _vec(BRep_Tool.Pnt_s(TopoDS.Vertex_s(self.vmap.FindKey(vid))))
+        return _vec(BRep_Tool.Pnt_s(TopoDS.Vertex(self.vmap.FindKey(vid))))
 
 
 def _uses_edge(face: _Face, eid: int) -> bool:
@@ -1080,12 +1132,12 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
     differ = []
     for fid in sorted(mesh.faces):
         fm = mesh.faces[fid]
-        face = TopoDS.Face_s(fmap.FindKey(fid))
+        face = TopoDS.Face(fmap.FindKey(fid))
         key = tmap.Add(face.Located(TopLoc_Location()))
         if key in written:
             # OCCT stores one triangulation per kernel face: the copies show the first
             rep = mesh.faces[written[key]]
-            m = _relative_transform(TopoDS.Face_s(fmap.FindKey(rep.face_id)), face)
+            m = _relative_transform(TopoDS.Face(fmap.FindKey(rep.face_id)), face)
             moved = points[rep.nodes] @ m[:, :3].T + m[:, 3]
             if _match(moved, points[fm.nodes], _tol(points)) is None:
                 differ.append((fid, rep.face_id))
@@ -1124,7 +1176,7 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
 
         exp = TopExp_Explorer(face, _EDGE)
         while exp.More():
-            e = TopoDS.Edge_s(exp.Current())
+            e = TopoDS.Edge(exp.Current())
             exp.Next()
             eid = emap.FindIndex(e)
             if eid in done or eid not in mesh.edge_nodes:
@@ -1168,7 +1220,7 @@ def describe(shape_or_path) -> list[dict]:
     shape = as_shape(shape_or_path)
     out = []
     for fid, f in face_ids(shape).items():
-        face = TopoDS.Face_s(f)
+        face = TopoDS.Face(f)
         stype = BRepAdaptor_Surface(face, False).GetType()
         frame, _ = _plane_frame(face)
         props = GProp_GProps()

@@ -13,10 +13,17 @@ import pytest
 import cadquad
 
 bd = pytest.importorskip("build123d")
-cq = pytest.importorskip("cadquery")
+try:  # build123d 0.13 (OCP 8) installs without CadQuery, which needs OCP 7.9
+    import cadquery as cq
+except ImportError:
+    cq = None
 trimesh = pytest.importorskip("trimesh")
 shapely = pytest.importorskip("shapely")
 ocp = pytest.importorskip("cadquad.adapters.ocp")
+
+needs_cq = pytest.mark.skipif(
+    cq is None, reason="needs CadQuery (OCP 7.9 only: pip install 'cadquad[cadquery]')"
+)
 
 
 # -- helpers --------------------------------------------------------------------------
@@ -94,7 +101,7 @@ def _moved_mirrored():
 
 
 def _volume(shape):
-    return shape.val().Volume() if isinstance(shape, cq.Workplane) else shape.volume
+    return shape.volume if hasattr(shape, "volume") else shape.val().Volume()
 
 
 SOLIDS = {
@@ -106,7 +113,9 @@ SOLIDS = {
 }
 
 
-@pytest.mark.parametrize("name", SOLIDS)
+@pytest.mark.parametrize(
+    "name", [pytest.param(k, marks=needs_cq if k.startswith("cq-") else ()) for k in SOLIDS]
+)
 def test_closed_solid_is_a_watertight_outward_shell(name):
     make, size = SOLIDS[name]
     shape = make()
@@ -313,21 +322,26 @@ def test_inputs_through_cadquad_mesh(tmp_path):
     assert np.array_equal(a.points, b.points) and np.array_equal(a.quads, b.quads)
 
 
-def test_sketches_faces_and_workplane_selections():
+@needs_cq
+def test_cadquery_sketches_and_workplane_selections():
     sk = cq.Sketch().rect(2, 1).push([(0.4, 0)]).circle(0.2, mode="s")
     m = _mesh(sk, 0.2)
     assert len(m.faces) == 1 and len(m.faces[1].boundary_nodes) > 0
-    m = _mesh(bd.Rectangle(2, 1) + bd.Pos(3, 0) * bd.Circle(0.5), 0.2)
-    assert len(m.faces) == 2
     top = cq.Workplane().box(2, 2, 1).faces(">Z")
     m = _mesh(top, 0.25)
     assert len(m.faces) == 1
     assert np.allclose(m.points[:, 2], 0.5) and np.allclose(m.faces[1].normal, [0, 0, 1])
+
+
+def test_build123d_sketches_and_builders():
+    m = _mesh(bd.Rectangle(2, 1) + bd.Pos(3, 0) * bd.Circle(0.5), 0.2)
+    assert len(m.faces) == 2
     with bd.BuildPart() as bp:
         bd.Box(1, 1, 1)
     assert len(_mesh(bp, 0.3).faces) == 6
 
 
+@needs_cq
 def test_cadquery_plugin_is_opt_in():
     from cadquad.adapters import cadquery as cqa
 
