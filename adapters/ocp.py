@@ -29,9 +29,11 @@ import logging
 import math
 import os
 import sys
+import threading
 import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -99,6 +101,7 @@ try:
     from OCP.gp import gp_Pnt, gp_Pnt2d
     from OCP.GProp import GProp_GProps
     from OCP.IFSelect import IFSelect_ReturnStatus
+    from OCP.Message import Message
     from OCP.Poly import Poly_PolygonOnTriangulation, Poly_Triangle, Poly_Triangulation
     from OCP.TopAbs import TopAbs_IN, TopAbs_ON, TopAbs_Orientation, TopAbs_ShapeEnum
     from OCP.TopExp import TopExp
@@ -137,6 +140,64 @@ _SAMPLE_FIRST = 33  # first, size-blind sampling of a curve
 _SAMPLE_PER_H = 4.0  # then samples at most h / 4 apart, as cadquad._boundary.sample_polyline
 _SAMPLE_MAX = 20_000
 _GUARD_GRID = 12  # grid points per direction for the element-count estimate of a face
+_TESSELLATED = "tessellated face: no B-rep surface"
+
+
+# --------------------------------------------------------------------------------------
+# the kernel's own failures and output
+# --------------------------------------------------------------------------------------
+def _is_kernel_error(exc: BaseException) -> bool:
+    """Was ``exc`` raised by OCCT?
+
+    OCP binds each ``Standard_Failure`` subclass as its own Python exception,
+    derived from ``Exception`` and not from the bound ``Standard_Failure``
+    (``Standard_NullObject.__mro__`` is ``(Standard_NullObject, Exception, ...)``
+    on OCP 7.9 and 8.0), so they are told apart by the module that binds them.
+    """
+    return (type(exc).__module__ or "").startswith("OCP")
+
+
+@contextmanager
+def _kernel_guard(doing: str, where: str = ""):
+    """Turn an OCCT exception raised inside into a CADError saying what failed, and where.
+
+    Only kernel exceptions are converted: a Python error inside is a cadquad bug and
+    keeps its traceback.
+    """
+    try:
+        yield
+    except CadquadError:
+        raise
+    except Exception as exc:
+        if not _is_kernel_error(exc):
+            raise
+        head = f"{where}: " if where else ""
+        detail = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+        raise CADError(f"{head}OCCT failed {doing} ({detail})") from exc
+
+
+_QUIET_LOCK = threading.RLock()
+
+
+@contextmanager
+def _quiet_kernel():
+    """Detach the printers of OCCT's default messenger for the duration.
+
+    OCCT reports a broken file itself (``**** ERR StepFile : ...``, in colour,
+    on stdout) before cadquad raises its own error; the printers are put back
+    afterwards, so OCCT's output elsewhere in the program is unchanged.
+    """
+    with _QUIET_LOCK:
+        messenger = Message.DefaultMessenger_s()
+        printers = messenger.Printers()
+        saved = [printers.Value(k) for k in range(1, printers.Length() + 1)]
+        for printer in saved:
+            messenger.RemovePrinter(printer)
+        try:
+            yield
+        finally:
+            for printer in saved:
+                messenger.AddPrinter(printer)
 
 
 # --------------------------------------------------------------------------------------
@@ -160,7 +221,8 @@ def read_file(path) -> TopoDS_Shape:
     if ext in (".brep", ".brp"):
         shape = TopoDS_Shape()
         try:
-            ok = BRepTools.Read_s(shape, path, BRep_Builder())
+            with _quiet_kernel():
+                ok = BRepTools.Read_s(shape, path, BRep_Builder())
         except Exception as exc:  # OCCT raises Standard_Failure subclasses on garbage
             raise CADError(f"{path}: not a readable BREP file ({exc})") from exc
         if not ok or shape.IsNull():
@@ -176,14 +238,20 @@ def read_file(path) -> TopoDS_Shape:
 
         reader = IGESControl_Reader()
         kind = "IGES"
-    status = reader.ReadFile(path)
-    if status != IFSelect_ReturnStatus.IFSelect_RetDone:
-        raise CADError(f"{path}: not a readable {kind} file (status {status.name})")
-    reader.TransferRoots()
-    shape = reader.OneShape()
+    with _quiet_kernel(), _kernel_guard(f"reading the {kind} file", path):
+        status = reader.ReadFile(path)
+        if status != IFSelect_ReturnStatus.IFSelect_RetDone:
+            raise CADError(f"{path}: not a readable {kind} file (status {status.name})")
+        reader.TransferRoots()
+        shape = reader.OneShape()
     if shape.IsNull():
         raise CADError(f"{path}: the {kind} file holds no shape")
     return shape
+
+
+def _source(obj) -> str | None:
+    """The file name of a path input (errors about the whole shape name it), else None."""
+    return os.fspath(obj) if isinstance(obj, (str, os.PathLike)) else None
 
 
 def _unwrap_one(obj):
@@ -362,7 +430,13 @@ def _vec(p) -> np.ndarray:
 
 
 def _plane_frame(face):
-    """Frame of a planar face, or the reason it is not planar."""
+    """Frame of a planar face, or the reason it is not planar (or has no surface).
+
+    A face of a mesh-only file (STEP ``TRIANGULATED_FACE``) carries a
+    triangulation and no surface; every surface query would raise in OCCT.
+    """
+    if not BRep_Tool.IsGeometric_s(face):
+        return None, _TESSELLATED
     surf = BRepAdaptor_Surface(face, False)
     stype = surf.GetType()
     is_plane = stype == GeomAbs_SurfaceType.GeomAbs_Plane
@@ -401,6 +475,12 @@ def _plane_frame(face):
 
 
 def _face_wires(face, emap) -> list[list[tuple[int, bool]]]:
+    """Per wire of ``face``: its edge uses (edge id, forward?) in walking order."""
+    with _kernel_guard("walking its wires"):
+        return _walk_wires(face, emap)
+
+
+def _walk_wires(face, emap) -> list[list[tuple[int, bool]]]:
     wires = []
     it = TopoDS_Iterator(face)
     while it.More():
@@ -426,8 +506,9 @@ def _face_wires(face, emap) -> list[list[tuple[int, bool]]]:
 class _Model:
     """Ids and geometry of a shape's faces, edges and vertices (1-based, MapShapes order)."""
 
-    def __init__(self, shape):
+    def __init__(self, shape, source: str | None = None):
         self.shape = shape
+        self.source = source  # the file read, to name in errors about the whole shape
         self.fmap = _index_map(shape, _FACE)
         self.emap = _index_map(shape, _EDGE)
         self.vmap = _index_map(shape, _VERTEX)
@@ -436,21 +517,43 @@ class _Model:
             raise CADError(f"the shape ({kind}) has no faces to mesh")
         self.faces: dict[int, _Face] = {}
         self.skipped: dict[int, str] = {}
+        self.failed: dict[int, str] = {}  # OCCT failed on the face (errors="skip")
         self.edges: dict[int, _Edge] = {}
 
-    def classify(self):
+    def classify(self, errors: str = "raise"):
+        """Planar faces into ``faces``, the others into ``skipped`` with the reason."""
         for fid in range(1, self.fmap.Extent() + 1):
             face = TopoDS.Face(self.fmap.FindKey(fid))
-            frame, reason = _plane_frame(face)
+            try:
+                with _kernel_guard("reading its surface", f"face {fid}"):
+                    frame, reason = _plane_frame(face)
+                    if frame is not None:
+                        props = GProp_GProps()
+                        BRepGProp.SurfaceProperties_s(face, props)
+            except CADError as exc:
+                if errors == "raise":
+                    raise
+                self.failed[fid] = str(exc)
+                continue
             if frame is None:
                 self.skipped[fid] = reason
                 continue
             origin, x_axis, y_axis, normal, flip, is_plane = frame
-            props = GProp_GProps()
-            BRepGProp.SurfaceProperties_s(face, props)
             self.faces[fid] = _Face(
                 fid, face, origin, x_axis, y_axis, normal, flip, is_plane, area=props.Mass()
             )
+        where = f"{self.source}: " if self.source else ""
+        if (
+            not self.faces
+            and self.skipped
+            and all(r == _TESSELLATED for r in self.skipped.values())
+        ):
+            raise CADError(
+                f"{where}the shape holds no B-rep surfaces: its {len(self.skipped)} face(s) are "
+                "triangulations only (a mesh-only export); cadquad meshes B-rep faces"
+            )
+        if not self.faces and self.failed:
+            raise CADError(f"{where}no face could be meshed: {self.failed}")
         if self.skipped:
             listing = ", ".join(f"face {k}: {v}" for k, v in self.skipped.items())
             warnings.warn(
@@ -459,17 +562,20 @@ class _Model:
             )
         if not self.faces:
             raise CADError(
-                f"the shape has no planar face ({len(self.skipped)} non-planar face(s) skipped)"
+                f"{where}the shape has no planar face "
+                f"({len(self.skipped)} non-planar face(s) skipped)"
             )
 
     def edge(self, eid) -> _Edge:
         if eid not in self.edges:
             e = TopoDS.Edge(self.emap.FindKey(eid).Oriented(_FORWARD))
             v1, v2 = TopoDS_Vertex(), TopoDS_Vertex()
-            TopExp.Vertices_s(e, v1, v2)
+            with _kernel_guard("reading its vertices", f"edge {eid}"):
+                TopExp.Vertices_s(e, v1, v2)
             if v1.IsNull() or v2.IsNull():
                 raise GeometryError(f"edge {eid} has no end vertex (an infinite curve)")
-            u1, u2 = BRep_Tool.Range_s(e)
+            with _kernel_guard("reading its parameter range", f"edge {eid}"):
+                u1, u2 = BRep_Tool.Range_s(e)
             self.edges[eid] = _Edge(
                 eid, e, self.vmap.FindIndex(v1), self.vmap.FindIndex(v2), u1, u2
             )
@@ -537,6 +643,11 @@ def _points_at(curve, params) -> np.ndarray:
 
 def _sample_edge(edge: _Edge, sf: SizeFunction):
     """Arc-length samples of the true curve and the size there (eq. 23: h linear between)."""
+    with _kernel_guard("sampling its curve", f"edge {edge.eid}"):
+        return _sample_curve(edge, sf)
+
+
+def _sample_curve(edge: _Edge, sf: SizeFunction):
     curve = BRepAdaptor_Curve(edge.shape)
     kind, scale = _curve_kind(curve)
     u1, u2 = edge.u_first, edge.u_last
@@ -580,9 +691,10 @@ def _sample_edge(edge: _Edge, sf: SizeFunction):
 
 def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
     s_nodes = place_by_size(edge.s, edge.h, edge.n)
-    params = _params_at(curve, kind, scale, edge.u_first, edge.s, edge.u, s_nodes)
-    params[0], params[-1] = edge.u_first, edge.u_last
-    pts = _points_at(curve, params)
+    with _kernel_guard("placing its nodes", f"edge {edge.eid}"):
+        params = _params_at(curve, kind, scale, edge.u_first, edge.s, edge.u, s_nodes)
+        params[0], params[-1] = edge.u_first, edge.u_last
+        pts = _points_at(curve, params)
     # the end nodes are the vertices, shared with every other edge that meets there
     pts[0] = model.vertex_point(edge.v_first)
     pts[-1] = model.vertex_point(edge.v_last)
@@ -805,23 +917,24 @@ def _estimate_elements(model: _Model, sf: SizeFunction) -> float:
         return sum(f.area for f in model.faces.values()) / sf.constant**2
     total = 0.0
     for face in model.faces.values():
-        umin, umax, vmin, vmax = BRepTools.UVBounds_s(face.shape)
-        g = (np.arange(_GUARD_GRID) + 0.5) / _GUARD_GRID
-        uu, vv = np.meshgrid(umin + g * (umax - umin), vmin + g * (vmax - vmin))
-        uu, vv = uu.ravel(), vv.ravel()
-        classifier = BRepTopAdaptor_FClass2d(face.shape, 1e-9)
-        inside = np.array(
-            [
-                classifier.Perform(gp_Pnt2d(float(a), float(b))) in (TopAbs_IN, TopAbs_ON)
-                for a, b in zip(uu, vv)
-            ]
-        )
-        if not inside.any():
-            inside[:] = True
-        surf = BRepAdaptor_Surface(face.shape)
-        pts = np.array(
-            [_vec(surf.Value(float(a), float(b))) for a, b in zip(uu[inside], vv[inside])]
-        )
+        with _kernel_guard("sampling it for the element estimate", f"face {face.fid}"):
+            umin, umax, vmin, vmax = BRepTools.UVBounds_s(face.shape)
+            g = (np.arange(_GUARD_GRID) + 0.5) / _GUARD_GRID
+            uu, vv = np.meshgrid(umin + g * (umax - umin), vmin + g * (vmax - vmin))
+            uu, vv = uu.ravel(), vv.ravel()
+            classifier = BRepTopAdaptor_FClass2d(face.shape, 1e-9)
+            inside = np.array(
+                [
+                    classifier.Perform(gp_Pnt2d(float(a), float(b))) in (TopAbs_IN, TopAbs_ON)
+                    for a, b in zip(uu, vv)
+                ]
+            )
+            if not inside.any():
+                inside[:] = True
+            surf = BRepAdaptor_Surface(face.shape)
+            pts = np.array(
+                [_vec(surf.Value(float(a), float(b))) for a, b in zip(uu[inside], vv[inside])]
+            )
         h = _model_sizes(sf, pts)
         total += face.area * float(np.mean(1.0 / h**2))
     return total
@@ -897,8 +1010,8 @@ def mesh_shape(
     sf = as_size_function(_user_size(size))
     fopt = _face_options(face_options)
     shape = as_shape(shape_or_path)
-    model = _Model(shape)
-    model.classify()
+    model = _Model(shape, _source(shape_or_path))
+    model.classify(errors)
 
     if max_elements is not None:
         est = _estimate_elements(model, sf)
@@ -908,7 +1021,7 @@ def mesh_shape(
                 f"more than max_elements = {max_elements}; use a larger size or raise max_elements"
             )
 
-    failed: dict[int, str] = {}
+    failed: dict[int, str] = dict(model.failed)
 
     def fail(fid, exc):
         err = _face_error(fid, exc)
@@ -935,7 +1048,7 @@ def mesh_shape(
     for eid in eids:
         try:
             curves[eid] = _sample_edge(model.edges[eid], sf)
-        except GeometryError as exc:
+        except (GeometryError, CADError) as exc:
             for fid in [f for f, face in model.faces.items() if _uses_edge(face, eid)]:
                 fail(fid, exc)
     if not model.faces:
@@ -1214,23 +1327,35 @@ def _edge_params(fm: FaceMesh, eid: int, nodes, u_first: float, u_last: float) -
 def describe(shape_or_path) -> list[dict]:
     """One dict per face, in ``TopExp.MapShapes`` order (what ``cadquad info`` prints).
 
-    Keys: ``id`` (1-based), ``surface`` (the OCCT surface type), ``planar``,
-    ``area``, ``n_edges`` (distinct edges of the face).
+    Keys: ``id`` (1-based), ``surface`` (the OCCT surface type, or
+    ``Tessellated`` for a face that is only a triangulation), ``planar``,
+    ``area`` (of the triangulation for a tessellated face), ``n_edges``
+    (distinct edges of the face).
+
+    Raises
+    ------
+    CADError
+        OCCT failed on a face (the message names the face).
     """
     shape = as_shape(shape_or_path)
     out = []
-    for fid, f in face_ids(shape).items():
-        face = TopoDS.Face(f)
-        stype = BRepAdaptor_Surface(face, False).GetType()
-        frame, _ = _plane_frame(face)
-        props = GProp_GProps()
-        BRepGProp.SurfaceProperties_s(face, props)
-        emap = TopTools_IndexedMapOfShape()
-        TopExp.MapShapes_s(face, _EDGE, emap)
+    for fid, face in face_ids(shape).items():
+        with _kernel_guard("describing it", f"face {fid}"):
+            frame, _ = _plane_frame(face)
+            if BRep_Tool.IsGeometric_s(face):
+                stype = BRepAdaptor_Surface(face, False).GetType()
+                surface = str(stype.name).replace("GeomAbs_", "")
+            else:
+                surface = "Tessellated"
+            props = GProp_GProps()
+            # a tessellated face has no surface to integrate: its triangles give the area
+            BRepGProp.SurfaceProperties_s(face, props, False, surface == "Tessellated")
+            emap = TopTools_IndexedMapOfShape()
+            TopExp.MapShapes_s(face, _EDGE, emap)
         out.append(
             {
                 "id": fid,
-                "surface": str(stype.name).replace("GeomAbs_", ""),
+                "surface": surface,
                 "planar": frame is not None,
                 "area": float(props.Mass()),
                 "n_edges": int(emap.Extent()),

@@ -376,6 +376,8 @@ def _cmd_info(args, parser) -> int:
     if is_cad:
         try:
             from .adapters import ocp
+        except DependencyError:
+            raise  # it says whether OCP is missing or which import failed, and why
         except ImportError as exc:
             raise DependencyError(
                 f"reading CAD files needs OCP: pip install 'cadquad[cadquery]' ({exc})"

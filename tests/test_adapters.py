@@ -557,3 +557,204 @@ def test_background_mesh_sizes_use_model_xy():
     )
     m = _mesh(bd.Box(2, 2, 1), bg)
     assert np.allclose(m.node_sizes, bg(m.points[:, :2]))
+
+
+# -- the kernel: import errors, its own output, its exceptions -------------------------
+_BROKEN_IMPORT = """
+import json, sys, types
+import OCP
+out = {"version": OCP.__version__}
+# an OCP without one name cadquad uses, as an OCP release that renamed it would be
+sys.modules["OCP.GCPnts"] = types.ModuleType("OCP.GCPnts")
+try:
+    import cadquad.adapters.ocp
+except ImportError as exc:
+    out["renamed"] = [type(exc).__name__, str(exc)]
+# and no OCP at all
+for name in [m for m in sys.modules if m == "OCP" or m.startswith("OCP.")]:
+    del sys.modules[name]
+sys.modules["OCP"] = None
+try:
+    import cadquad.adapters.ocp
+except ImportError as exc:
+    out["missing"] = [type(exc).__name__, str(exc)]
+print(json.dumps(out))
+"""
+
+
+def test_kernel_import_error_names_its_cause():
+    """Only a missing OCP gets the install hint; otherwise the real ImportError is shown."""
+    import json
+
+    run = subprocess.run(
+        [sys.executable, "-c", _BROKEN_IMPORT], capture_output=True, text=True, timeout=120
+    )
+    assert run.returncode == 0, run.stderr
+    out = json.loads(run.stdout.strip().splitlines()[-1])
+    kind, msg = out["renamed"]
+    assert kind == "DependencyError"
+    assert "cannot import name 'GCPnts_AbscissaPoint' from 'OCP.GCPnts'" in msg
+    assert f"OCP {out['version']}" in msg and "pip install" not in msg
+    kind, msg = out["missing"]
+    assert kind == "DependencyError"
+    assert "not installed" in msg and "pip install 'cadquad[build123d]'" in msg
+
+
+def test_bad_step_file_shows_only_cadquads_error(tmp_path, capfd):
+    from OCP.Message import Message
+    from OCP.STEPControl import STEPControl_Reader
+
+    garbage = tmp_path / "garbage.step"
+    garbage.write_text("ISO-10303-21;\nHEADER;\nthis is not STEP\n")
+    # OCCT itself does print on this file (C++ stdout, seen only at the descriptor level)
+    STEPControl_Reader().ReadFile(str(garbage))
+    assert "StepFile" in capfd.readouterr().out
+    n_printers = Message.DefaultMessenger_s().Printers().Length()
+    with pytest.raises(cadquad.CADError, match="garbage.step: not a readable STEP file"):
+        cadquad.mesh(garbage, 0.2)
+    out, err = capfd.readouterr()
+    assert "StepFile" not in out + err and "ERR" not in out + err
+    # OCCT's printers are back once the read is over
+    assert Message.DefaultMessenger_s().Printers().Length() == n_printers
+
+
+# a STEP file with one TRIANGULATED_FACE (AP242 tessellated geometry) and no B-rep
+_TRIANGULATED_STEP = """ISO-10303-21;
+HEADER;
+FILE_DESCRIPTION(('a triangulated unit square'),'2;1');
+FILE_NAME('square.step','2026-01-01T00:00:00',(''),(''),'','','');
+FILE_SCHEMA(('AP242_MANAGED_MODEL_BASED_3D_ENGINEERING_MIM_LF { 1 0 10303 442 1 1 4 }'));
+ENDSEC;
+DATA;
+#1 = APPLICATION_PROTOCOL_DEFINITION('international standard',
+  'ap242_managed_model_based_3d_engineering',2014,#2);
+#2 = APPLICATION_CONTEXT('managed model based 3d engineering');
+#3 = SHAPE_DEFINITION_REPRESENTATION(#4,#10);
+#4 = PRODUCT_DEFINITION_SHAPE('','',#5);
+#5 = PRODUCT_DEFINITION('design','',#6,#9);
+#6 = PRODUCT_DEFINITION_FORMATION('','',#7);
+#7 = PRODUCT('square','square','',(#8));
+#8 = PRODUCT_CONTEXT('',#2,'mechanical');
+#9 = PRODUCT_DEFINITION_CONTEXT('part definition',#2,'design');
+#10 = SHAPE_REPRESENTATION('',(#11,#30),#19);
+#11 = AXIS2_PLACEMENT_3D('',#12,#13,#14);
+#12 = CARTESIAN_POINT('',(0.,0.,0.));
+#13 = DIRECTION('',(0.,0.,1.));
+#14 = DIRECTION('',(1.,0.,0.));
+#19 = ( GEOMETRIC_REPRESENTATION_CONTEXT(3) GLOBAL_UNCERTAINTY_ASSIGNED_CONTEXT((#23))
+  GLOBAL_UNIT_ASSIGNED_CONTEXT((#20,#21,#22)) REPRESENTATION_CONTEXT('','') );
+#20 = ( LENGTH_UNIT() NAMED_UNIT(*) SI_UNIT(.MILLI.,.METRE.) );
+#21 = ( NAMED_UNIT(*) PLANE_ANGLE_UNIT() SI_UNIT($,.RADIAN.) );
+#22 = ( NAMED_UNIT(*) SI_UNIT($,.STERADIAN.) SOLID_ANGLE_UNIT() );
+#23 = UNCERTAINTY_MEASURE_WITH_UNIT(LENGTH_MEASURE(1.E-07),#20,'distance_accuracy_value','');
+#30 = TRIANGULATED_FACE('',#31,4,((0.,0.,1.),(0.,0.,1.),(0.,0.,1.),(0.,0.,1.)),$,
+  (1,2,3,4),((1,2,3),(1,3,4)));
+#31 = COORDINATES_LIST('',4,((0.,0.,0.),(2.,0.,0.),(2.,1.5,0.),(0.,1.5,0.)));
+ENDSEC;
+END-ISO-10303-21;
+"""
+
+
+def test_triangulated_step_file_is_listed_and_refused(tmp_path, capsys):
+    """A mesh-only STEP file: its faces are listed as tessellated, meshing it says why not."""
+    from cadquad._cli import main
+
+    path = tmp_path / "square.step"
+    path.write_text(_TRIANGULATED_STEP)
+    (face,) = ocp.describe(path)
+    assert face["surface"] == "Tessellated" and not face["planar"]
+    assert face["area"] == pytest.approx(3.0) and face["n_edges"] == 0
+    assert main(["info", str(path), "--size", "0.5"]) == 0
+    assert "Tessellated" in capsys.readouterr().out
+    with pytest.raises(cadquad.CADError, match=r"square\.step: .*no B-rep surfaces"):
+        cadquad.mesh(path, 0.5)
+    with pytest.raises(cadquad.CADError, match="no B-rep surfaces"):
+        cadquad.mesh(path, 0.5, errors="skip")
+
+
+def _tessellated_face(face):
+    """A face that is only a triangulation (no surface, no edges), made from ``face``."""
+    from OCP.BRep import BRep_Builder, BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.TopLoc import TopLoc_Location
+    from OCP.TopoDS import TopoDS_Face
+
+    BRepMesh_IncrementalMesh(face, 0.1)
+    tri = BRep_Tool.Triangulation_s(face, TopLoc_Location())
+    out = TopoDS_Face()
+    BRep_Builder().MakeFace(out, tri)
+    return out
+
+
+def test_tessellated_faces_are_skipped_beside_brep_faces():
+    tessellated = bd.Face(_tessellated_face(bd.Box(1, 1, 1).faces()[0].wrapped))
+    comp = bd.Compound([bd.Rectangle(2, 1).faces()[0], tessellated])
+    with pytest.warns(UserWarning, match="face 2: tessellated face: no B-rep surface"):
+        m = ocp.mesh_shape(comp, 0.25)
+    assert m.skipped_faces == {2: "tessellated face: no B-rep surface"}
+    assert list(m.faces) == [1] and m.n_quads == 32 and not m.failed_faces
+    _check_face_invariants(m)
+    assert [d["surface"] for d in ocp.describe(comp)] == ["Plane", "Tessellated"]
+
+
+def _occt_failure():
+    """Make OCCT raise a real kernel exception (Standard_NullObject: a null surface)."""
+    from OCP.GeomAdaptor import GeomAdaptor_Surface
+
+    GeomAdaptor_Surface().Load(None)
+
+
+@pytest.mark.parametrize(
+    "where, doing", [("_plane_frame", "reading its surface"), ("_walk_wires", "walking its wires")]
+)
+def test_kernel_exception_in_a_face_is_a_cad_error(monkeypatch, where, doing):
+    part = bd.Box(2, 1, 1)
+    bad = ocp.face_ids(part)[3]
+    real = getattr(ocp, where)
+
+    def flaky(face, *args):
+        if face.IsSame(bad):
+            _occt_failure()
+        return real(face, *args)
+
+    monkeypatch.setattr(ocp, where, flaky)
+    with pytest.raises(cadquad.CADError, match=f"face 3: OCCT failed {doing} .Standard_NullObject"):
+        ocp.mesh_shape(part, 0.25)
+    m = ocp.mesh_shape(part, 0.25, errors="skip")
+    assert list(m.failed_faces) == [3] and "Standard_NullObject" in m.failed_faces[3]
+    assert sorted(m.faces) == [1, 2, 4, 5, 6]
+    _check_face_invariants(m)
+    if where == "_plane_frame":
+        with pytest.raises(cadquad.CADError, match="face 3: OCCT failed describing it"):
+            ocp.describe(part)
+
+
+def test_kernel_exception_in_an_edge_is_a_cad_error(monkeypatch):
+    part = bd.Box(2, 1, 1)
+    real = ocp._sample_curve
+
+    def flaky(edge, sf):
+        if edge.eid == 1:
+            _occt_failure()
+        return real(edge, sf)
+
+    monkeypatch.setattr(ocp, "_sample_curve", flaky)
+    with pytest.raises(cadquad.CADError, match="edge 1: OCCT failed sampling its curve"):
+        ocp.mesh_shape(part, 0.25)
+    m = ocp.mesh_shape(part, 0.25, errors="skip")
+    # the two faces meeting at edge 1 fail, naming the edge; the other four are meshed
+    assert len(m.failed_faces) == 2 and len(m.faces) == 4
+    assert all("edge 1: OCCT failed" in why for why in m.failed_faces.values())
+    assert 1 not in m.edge_nodes
+    _check_face_invariants(m)
+
+
+def test_python_errors_are_not_disguised_as_kernel_errors(monkeypatch):
+    """A bug in cadquad keeps its own exception and traceback, even with errors="skip"."""
+
+    def buggy(face):
+        raise AttributeError("a cadquad bug")
+
+    monkeypatch.setattr(ocp, "_plane_frame", buggy)
+    with pytest.raises(AttributeError, match="a cadquad bug"):
+        ocp.mesh_shape(bd.Box(1, 1, 1), 0.5, errors="skip")
