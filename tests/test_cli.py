@@ -342,9 +342,19 @@ def test_no_progress_bar_when_stderr_is_not_a_terminal(plate_json, tmp_path, cap
 
 @pytest.fixture(scope="module")
 def box_step(tmp_path_factory):
-    cq = pytest.importorskip("cadquery")
+    """A 10 x 6 x 4 box with a through hole of diameter 2: six planar faces, one cylinder.
+
+    Made with CadQuery, or with build123d where there is no CadQuery (build123d 0.13 on
+    OCP 8), so the CLI's CAD path is tested on both kernels.
+    """
     path = tmp_path_factory.mktemp("cad") / "box.step"
-    cq.exporters.export(cq.Workplane().box(10, 6, 4).faces(">Z").workplane().hole(2), str(path))
+    try:
+        import cadquery as cq
+    except ImportError:
+        bd = pytest.importorskip("build123d")
+        bd.export_step(bd.Box(10, 6, 4) - bd.Cylinder(1, 4), str(path))
+    else:
+        cq.exporters.export(cq.Workplane().box(10, 6, 4).faces(">Z").workplane().hole(2), str(path))
     return path
 
 
