@@ -200,6 +200,31 @@ def _quiet_kernel():
                 messenger.AddPrinter(printer)
 
 
+@contextmanager
+def _no_stdout():
+    """Send file descriptor 1 to the null device for the duration.
+
+    ``BRepTools::Read`` writes its complaints ("File was not written with this
+    version of the topology") straight to ``std::cout``, past the messenger.
+    Where descriptor 1 cannot be redirected, nothing is changed.
+    """
+    with _QUIET_LOCK:
+        sys.stdout.flush()
+        try:
+            saved = os.dup(1)
+            null = os.open(os.devnull, os.O_WRONLY)
+        except OSError:
+            yield
+            return
+        try:
+            os.dup2(null, 1)
+            yield
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(null)
+
+
 # --------------------------------------------------------------------------------------
 # input: anything -> TopoDS_Shape
 # --------------------------------------------------------------------------------------
@@ -221,7 +246,7 @@ def read_file(path) -> TopoDS_Shape:
     if ext in (".brep", ".brp"):
         shape = TopoDS_Shape()
         try:
-            with _quiet_kernel():
+            with _quiet_kernel(), _no_stdout():
                 ok = BRepTools.Read_s(shape, path, BRep_Builder())
         except Exception as exc:  # OCCT raises Standard_Failure subclasses on garbage
             raise CADError(f"{path}: not a readable BREP file ({exc})") from exc

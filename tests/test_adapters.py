@@ -616,6 +616,14 @@ def test_bad_step_file_shows_only_cadquads_error(tmp_path, capfd):
     assert "StepFile" not in out + err and "ERR" not in out + err
     # OCCT's printers are back once the read is over
     assert Message.DefaultMessenger_s().Printers().Length() == n_printers
+    # BRepTools::Read writes to std::cout itself, past the messenger
+    bad_brep = tmp_path / "garbage.brep"
+    bad_brep.write_text("not a brep file\n")
+    with pytest.raises(cadquad.CADError, match="garbage.brep: not a readable BREP file"):
+        cadquad.mesh(bad_brep, 0.2)
+    print("stdout still works")
+    out, err = capfd.readouterr()
+    assert "topology" not in out + err and out == "stdout still works\n"
 
 
 # a STEP file with one TRIANGULATED_FACE (AP242 tessellated geometry) and no B-rep
