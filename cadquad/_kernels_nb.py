@@ -73,7 +73,7 @@ def _blocked(px, py, qx, qy, pid, qid, XA, ids):
 
 
 @nb.njit(cache=True)
-def best_split(X, H, fixed, deg, ids, min_ang, guard, relax, w):
+def best_split(X, H, fixed, deg, ids, min_ang, guard, relax, w, strict):
     """Best acceptable splitting line (i, j) of one loop, or (-1, -1).
 
     Reference: ``_split._Splitter._scan``. ``w`` holds the five weights.
@@ -133,6 +133,7 @@ def best_split(X, H, fixed, deg, ids, min_ang, guard, relax, w):
             last_k,
             buf_o,
             buf_k,
+            strict,
         )
         if cnt == 0:
             return -1, -1
@@ -169,6 +170,7 @@ def _collect(
     last_k,
     buf_o,
     buf_k,
+    strict,
 ):
     """The ``len(buf_o)`` best candidates with key (objective, i * N + j) above the last key."""
     N = X.shape[0]
@@ -203,8 +205,8 @@ def _collect(
                 n = nmin
             nA = gap + n
             nB = N - gap + n
-            if nA >= N or nB >= N:
-                continue  # no progress (see _split._scan)
+            if strict and (nA >= N or nB >= N):
+                continue  # no progress (see _split._Splitter.run)
             if not relax:
                 ibA = cbad[j] - cbad[i + 1]
                 ibB = cbad[N] - (cbad[j + 1] - cbad[i])

@@ -261,6 +261,10 @@ def _parity_n_scalar(nstar: float, parity: int, nmin: int) -> int:
     return int(max(n, nmin))
 
 
+#: splits in a row that leave a part as large as its loop before only shrinking ones count
+_STALL = 8
+
+
 class _Splitter:
     def __init__(self, nodes: _Nodes, size, options: SplitOptions, kernels=None, lattice=None):
         self.nodes = nodes
@@ -401,24 +405,37 @@ class _Splitter:
 
     # -- the recursion --------------------------------------------------------
     def run(self, loop: np.ndarray):
-        stack = [loop]
+        """Split loops until only quads are left.
+
+        A split need not leave smaller loops: a line with more nodes than the
+        boundary between its ends makes a part with as many nodes as the
+        loop. That is how a fine boundary meets a coarse interior, and fine;
+        but a thin strip whose boundary is much finer than ``h`` on one side
+        can then be cut one quad at a time, each cut leaving a strip of as
+        many nodes, forever. So each loop carries how many splits in a row
+        have not made its lineage smaller; after ``_STALL`` of them, only
+        lines that leave both parts smaller than the loop are accepted.
+        """
+        stack = [(loop, 0)]
         processed = 0
         while stack:
             processed += 1
             if processed > self.opt.max_loops:
                 raise MeshingError(f"splitting exceeded max_loops = {self.opt.max_loops}")
-            lp = stack.pop()
+            lp, stall = stack.pop()
             N = len(lp)
             if N == 4:
                 self.nodes.quads.append(lp)
-            elif N == 6:
-                stack.extend(self._close_six(lp))
+                continue
+            if N == 6:
+                parts = self._close_six(lp)
             elif N >= 8 and N % 2 == 0:
-                stack.extend(self._split(lp))
+                parts = self._split(lp, stall >= _STALL)
             else:
                 raise MeshingError(f"internal: a subdomain with {N} nodes (odd or < 4)")
+            stack.extend((p, stall + 1 if len(p) >= N else 0) for p in parts)
 
-    def _split(self, lp: np.ndarray):
+    def _split(self, lp: np.ndarray, strict: bool = False):
         nodes = self.nodes
         X = nodes.xy[lp]
         H = nodes.h[lp]
@@ -429,8 +446,9 @@ class _Splitter:
         if self.kernels is not None:
             for relax in (False, True):
                 i, j = self.kernels.best_split(
-                    X, H, fixed, deg, lp, o.min_line_angle, o.flat_angle_guard, relax, self._w
-                )
+                    X, H, fixed, deg, lp, o.min_line_angle, o.flat_angle_guard, relax, self._w,
+                    strict,
+                )  # fmt: skip
                 if i >= 0:
                     best = (int(i), int(j))
                     break
@@ -444,8 +462,9 @@ class _Splitter:
             cA = np.concatenate([[0.0], np.cumsum(cross)])
             lchar = float(np.hypot(*(X.max(0) - X.min(0))))
             for relax in (False, True):
+                area = 0.5 * cA[-1]
                 best = self._scan(
-                    X, H, N, nx, th, bad, cbad, cA, 0.5 * cA[-1], lchar, (th, fixed, deg), lp, relax
+                    X, H, N, nx, th, bad, cbad, cA, area, lchar, (th, fixed, deg), lp, relax, strict
                 )
                 if best is not None:
                     break
@@ -453,7 +472,9 @@ class _Splitter:
             return self._fan(lp)
         return self._apply_split(lp, *best)
 
-    def _scan(self, X, H, N, nx, th, bad, cbad, cA, total_area, lchar, score_base, lp, relax):
+    def _scan(
+        self, X, H, N, nx, th, bad, cbad, cA, total_area, lchar, score_base, lp, relax, strict
+    ):
         nodes = self.nodes
         w = self.opt.weights
         mang = 0.0 if relax else self.opt.min_line_angle
@@ -479,11 +500,8 @@ class _Splitter:
             n = _parity_n(nstar, gap % 2, np.maximum(1, np.maximum(4 - gap, 4 - (N - gap))))
             nA = gap + n
             nB = N - gap + n
-            # both parts must have fewer nodes than the loop: otherwise a thin
-            # strip can be cut one quad at a time, each cut leaving a strip of
-            # as many nodes, forever (a line whose n exceeds the boundary's
-            # nodes between its ends, where the boundary is much finer than h)
-            ok &= (nA < N) & (nB < N)
+            if strict:  # both parts smaller than the loop (see run)
+                ok &= (nA < N) & (nB < N)
             # a four-node part keeps the corners of its inner original nodes
             inner_bad_A = cbad[J] - cbad[I + 1]
             inner_bad_B = cbad[-1] - (cbad[J + 1] - cbad[I])

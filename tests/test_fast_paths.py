@@ -66,7 +66,7 @@ def test_reflex_faces_are_not_mapped():
     L = Polygon([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)])
     m = cadquad.mesh(L, size=0.25)
     assert cadquad.quality(m).sj_min > 0.5  # the general pipeline meshed it
-    loop = m.points[: 24, :2]
+    loop = m.points[:24, :2]
     assert four_corners(loop) is None
 
 
@@ -210,3 +210,20 @@ def test_meshing_while_compiling_gives_the_reference_mesh(monkeypatch):
 def test_face_options_accept_the_new_fields():
     opt = FaceOptions(mapped=False, retry_quality=0.5)
     assert not opt.mapped and opt.retry_quality == 0.5
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_strip_finer_than_h_on_one_side_terminates(compiled):
+    """A face whose top is 10x finer than h: cuts that leave a strip as large as
+    the loop went on forever (a hang); after a few, only shrinking cuts count."""
+    if compiled:
+        pytest.importorskip("numba")
+    bottom = np.column_stack([np.linspace(0, 4, 9)[:-1], np.zeros(8)])
+    right = np.column_stack([np.full(2, 4.0), np.linspace(0, 1, 3)[:-1]])
+    top = np.column_stack([4 - 0.05 * np.arange(8), np.ones(8)])
+    left = np.column_stack([np.zeros(2), np.linspace(1, 0, 3)[:-1]])
+    X = np.vstack([bottom, right, top, left])
+    opt = FaceOptions(compiled=compiled, mapped=False)
+    P, Q, _ = mesh_face_loops([X], as_size_function(0.5), options=opt)
+    assert 0 < len(Q) < 200
+    assert corner_jacobians(P, Q).min() > 0
