@@ -1476,3 +1476,275 @@ def smooth_iterations(
         if (moved < tol or not any_active) and delta == 0.0:
             return it + 1, True
     return it1, False
+
+
+@nb.njit(cache=True)
+def _grow_nodes(xy, h, fixed, degree, need):
+    cap = max(2 * h.shape[0], need)
+    xy2 = np.zeros((cap, 2))
+    h2 = np.zeros(cap)
+    f2 = np.zeros(cap, dtype=np.bool_)
+    d2 = np.zeros(cap, dtype=np.int64)
+    n = h.shape[0]
+    xy2[:n] = xy
+    h2[:n] = h
+    f2[:n] = fixed
+    d2[:n] = degree
+    return xy2, h2, f2, d2
+
+
+@nb.njit(cache=True)
+def _grow_int(a, need):
+    b = np.zeros(max(2 * a.shape[0], need), dtype=np.int64)
+    b[: a.shape[0]] = a
+    return b
+
+
+@nb.njit(cache=True)
+def _point_in_loop(px, py, X):
+    """Reference: ``_geom2d.point_in_loop`` (even-odd ray test)."""
+    K = X.shape[0]
+    cnt = 0
+    for k in range(K):
+        kn = k + 1 if k + 1 < K else 0
+        x, y = X[k, 0], X[k, 1]
+        xn, yn = X[kn, 0], X[kn, 1]
+        if (y > py) != (yn > py):
+            xint = x + (py - y) * (xn - x) / (yn - y)
+            if px < xint:
+                cnt += 1
+    return cnt % 2 == 1
+
+
+@nb.njit(cache=True)
+def split_run(
+    xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq,
+    const_h, G, x0, y0, inv_d, min_ang, guard, w, cw1, cw2, stall_max, max_loops, processed,
+):  # fmt: skip
+    """The recursion of ``_split._Splitter.run`` over a stack of loops.
+
+    The stack holds loop ``t`` as ``sbuf[soff[t] : soff[t] + slen[t]]`` with
+    its stall count ``sstall[t]``; loops are popped from the end, parts pushed
+    in the reference's order, nodes and quads appended in its order. Returns
+    ``status`` (0: the stack is empty; 1: the top loop needs the reference,
+    a ring closure or a closure node outside its hexagon; 2: ``max_loops``)
+    with every array, which may have been reallocated.
+    """
+    bufA = np.empty(16, dtype=np.int64)
+    bufB = np.empty(16, dtype=np.int64)
+    lenA = lenB = mode = i = a = b = bi = bj = 0
+    while ns > 0:
+        t = ns - 1
+        N = slen[t]
+        stall = sstall[t]
+        if processed + 1 > max_loops:
+            return 2, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed  # noqa: E501
+        lp = sbuf[soff[t] : soff[t] + N].copy()
+        X = np.empty((N, 2))
+        H = np.empty(N)
+        fx = np.empty(N, dtype=np.bool_)
+        dg = np.empty(N, dtype=np.int64)
+        for k in range(N):
+            X[k, 0] = xy[lp[k], 0]
+            X[k, 1] = xy[lp[k], 1]
+            H[k] = h[lp[k]]
+            fx[k] = fixed[lp[k]]
+            dg[k] = degree[lp[k]]
+        n_new = 0
+        new_xy = np.empty((0, 2))
+        new_h = np.empty(0)
+        nparts = 0
+        if N == 4:
+            processed += 1
+            ns -= 1
+            if nq + 1 > quads.shape[0]:
+                q2 = np.zeros((max(2 * quads.shape[0], nq + 1), 4), dtype=np.int64)
+                q2[:nq] = quads[:nq]
+                quads = q2
+            for c in range(4):
+                quads[nq, c] = lp[c]
+            nq += 1
+            continue
+        if N == 6:
+            mode, i = six_choice(X, H, fx, dg, guard, cw1, cw2)
+            if mode == 0:
+                return (
+                    1,
+                    xy,
+                    h,
+                    fixed,
+                    degree,
+                    nn,
+                    sbuf,
+                    soff,
+                    slen,
+                    sstall,
+                    ns,
+                    quads,
+                    nq,
+                    processed,
+                )  # noqa: E501
+            if mode == 2:
+                cx = 0.0
+                cy = 0.0
+                hm = 0.0
+                for k in range(6):
+                    cx += X[k, 0]
+                    cy += X[k, 1]
+                    hm += H[k]
+                cx = cx / 6.0
+                cy = cy / 6.0
+                hm = hm / 6.0
+                if not _point_in_loop(cx, cy, X):
+                    return (
+                        1,
+                        xy,
+                        h,
+                        fixed,
+                        degree,
+                        nn,
+                        sbuf,
+                        soff,
+                        slen,
+                        sstall,
+                        ns,
+                        quads,
+                        nq,
+                        processed,
+                    )  # noqa: E501
+                new_xy = np.empty((1, 2))
+                new_xy[0, 0] = cx
+                new_xy[0, 1] = cy
+                new_h = np.empty(1)
+                new_h[0] = hm
+                n_new = 1
+        else:
+            strict = stall >= stall_max
+            bi = -1
+            bj = -1
+            for r in range(2):
+                ii, jj = best_split(X, H, fx, dg, lp, min_ang, guard, r == 1, w, strict)
+                if ii >= 0:
+                    bi = ii
+                    bj = jj
+                    break
+            if bi < 0:
+                return (
+                    1,
+                    xy,
+                    h,
+                    fixed,
+                    degree,
+                    nn,
+                    sbuf,
+                    soff,
+                    slen,
+                    sstall,
+                    ns,
+                    quads,
+                    nq,
+                    processed,
+                )  # noqa: E501
+            gap = bj - bi
+            nmin = max(1, max(4 - gap, 4 - (N - gap)))
+            a = lp[bi]
+            b = lp[bj]
+            px, py = xy[a, 0], xy[a, 1]
+            qx, qy = xy[b, 0], xy[b, 1]
+            if const_h > 0:
+                L = np.hypot(qx - px, qy - py)
+                nstar = L / const_h
+                par = gap % 2
+                n = par + 2 * np.rint((nstar - par) / 2.0)
+                nm = nmin + ((nmin - par) % 2)
+                if n < nm:
+                    n = nm
+                n = int(n)
+                k_new = n - 1 if n > 1 else 0
+                new_xy = np.empty((k_new, 2))
+                new_h = np.full(k_new, const_h)
+                for c in range(1, n):
+                    tt = c / n
+                    new_xy[c - 1, 0] = px + (qx - px) * tt
+                    new_xy[c - 1, 1] = py + (qy - py) * tt
+            else:
+                new_xy, new_h = line_nodes(
+                    G, x0, y0, inv_d, px, py, qx, qy, h[a], h[b], gap % 2, nmin
+                )
+            n_new = new_xy.shape[0]
+        # the loop is consumed: pop it, add the new nodes
+        processed += 1
+        ns -= 1
+        if nn + n_new > h.shape[0]:
+            xy, h, fixed, degree = _grow_nodes(xy, h, fixed, degree, nn + n_new)
+        for k in range(n_new):
+            xy[nn + k, 0] = new_xy[k, 0]
+            xy[nn + k, 1] = new_xy[k, 1]
+            h[nn + k] = new_h[k]
+            fixed[nn + k] = False
+            degree[nn + k] = 2
+        n0 = nn
+        nn += n_new
+        # the parts, in the reference's order
+        if N == 6 and mode == 1:
+            j = i + 3
+            degree[lp[i]] += 1
+            degree[lp[j]] += 1
+            nparts = 2
+            for c in range(4):
+                bufA[c] = lp[(i + c) % 6] if c < 3 else lp[j]
+                bufB[c] = lp[(j + c) % 6] if c < 3 else lp[i]
+            lenA = 4
+            lenB = 4
+        elif N == 6:
+            for k in (i, i + 2, i + 4):
+                degree[lp[k % 6]] += 1
+            nparts = 3
+        else:
+            degree[a] += 1
+            degree[b] += 1
+            nparts = 2
+            lenA = bj - bi + 1 + n_new
+            lenB = N - bj + bi + 1 + n_new
+            if bufA.shape[0] < lenA:
+                bufA = np.empty(2 * lenA, dtype=np.int64)
+            if bufB.shape[0] < lenB:
+                bufB = np.empty(2 * lenB, dtype=np.int64)
+            for c in range(bj - bi + 1):
+                bufA[c] = lp[bi + c]
+            for c in range(n_new):
+                bufA[bj - bi + 1 + c] = n0 + n_new - 1 - c
+            for c in range(N - bj):
+                bufB[c] = lp[bj + c]
+            for c in range(bi + 1):
+                bufB[N - bj + c] = lp[c]
+            for c in range(n_new):
+                bufB[N - bj + bi + 1 + c] = n0 + c
+        top = soff[ns - 1] + slen[ns - 1] if ns > 0 else 0
+        for part in range(nparts):
+            if nparts == 3:
+                plen = 4
+            else:
+                plen = lenA if part == 0 else lenB
+            if ns + 1 > soff.shape[0]:
+                soff = _grow_int(soff, ns + 1)
+                slen = _grow_int(slen, ns + 1)
+                sstall = _grow_int(sstall, ns + 1)
+            if top + plen > sbuf.shape[0]:
+                sbuf = _grow_int(sbuf, top + plen)
+            for c in range(plen):
+                if nparts == 3:
+                    if c < 3:
+                        sbuf[top + c] = lp[(i + 2 * part + c) % 6]
+                    else:
+                        sbuf[top + c] = n0
+                elif part == 0:
+                    sbuf[top + c] = bufA[c]
+                else:
+                    sbuf[top + c] = bufB[c]
+            soff[ns] = top
+            slen[ns] = plen
+            sstall[ns] = stall + 1 if plen >= N else 0
+            ns += 1
+            top += plen
+    return 0, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed

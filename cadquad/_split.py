@@ -417,6 +417,8 @@ class _Splitter:
         lines that leave both parts smaller than the loop are accepted.
         """
         stack = [(loop, 0)]
+        if self.kernels is not None and (self.size.constant is not None or self.lattice):
+            return self._run_compiled(stack)
         processed = 0
         while stack:
             processed += 1
@@ -434,6 +436,44 @@ class _Splitter:
             else:
                 raise MeshingError(f"internal: a subdomain with {N} nodes (odd or < 4)")
             stack.extend((p, stall + 1 if len(p) >= N else 0) for p in parts)
+
+    def _run_compiled(self, stack):
+        """:meth:`run` in the kernel ``split_run``, back here for the rare loops it leaves.
+
+        The kernel gives the same nodes and quads in the same order; a ring
+        closure (:meth:`_fan`) or a six-node closure whose centre lies outside
+        its hexagon needs shapely, so the kernel stops with that loop on top,
+        this method makes that one step, and the kernel goes on.
+        """
+        nodes, o, lat = self.nodes, self.opt, self.lattice
+        const = self.size.constant if self.size.constant is not None else -1.0
+        G = lat.G if lat is not None else np.ones((2, 2))
+        x0, y0, inv_d = (lat.x0, lat.y0, lat.inv_d) if lat is not None else (0.0, 0.0, 1.0)
+        quads = np.zeros((max(16, len(nodes.quads) + 64), 4), dtype=np.int64)
+        nq, processed = 0, 0
+        while True:
+            lens = np.array([len(lp) for lp, _ in stack], dtype=np.int64)
+            sbuf = np.concatenate([lp for lp, _ in stack]).astype(np.int64)
+            soff = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
+            sstall = np.array([st for _, st in stack], dtype=np.int64)
+            out = self.kernels.split_run(
+                nodes.xy, nodes.h, nodes.fixed, nodes.degree, nodes.n, sbuf, soff, lens, sstall,
+                len(stack), quads, nq, const, G, x0, y0, inv_d, o.min_line_angle,
+                o.flat_angle_guard, self._w, self._cw1, self._cw2, _STALL, o.max_loops, processed,
+            )  # fmt: skip
+            status, nodes.xy, nodes.h, nodes.fixed, nodes.degree, nodes.n = out[:6]
+            sbuf, soff, lens, sstall, ns, quads, nq, processed = out[6:]
+            stack = [(sbuf[soff[t] : soff[t] + lens[t]].copy(), int(sstall[t])) for t in range(ns)]
+            if status == 0:
+                break
+            if status == 2:
+                raise MeshingError(f"splitting exceeded max_loops = {o.max_loops}")
+            lp, stall = stack.pop()
+            processed += 1
+            N = len(lp)
+            parts = self._close_six(lp) if N == 6 else self._split(lp, stall >= _STALL)
+            stack.extend((p, stall + 1 if len(p) >= N else 0) for p in parts)
+        nodes.quads.extend(quads[:nq])
 
     def _split(self, lp: np.ndarray, strict: bool = False):
         nodes = self.nodes

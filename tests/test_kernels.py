@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import strategies
 from domains import CATALOGUE
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from cadquad import CadquadError
 from cadquad._geometry import discretize_domain, parse_geometry
 from cadquad._glide import glide_cleanup
 from cadquad._kernels import get_kernels
@@ -118,3 +122,22 @@ def test_swap_kernel_matches_reference():
         np.testing.assert_array_equal(a, b, err_msg=name)
         swapped += bool((a != Q).any())
     assert swapped >= 4
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    case=st.one_of(strategies.star_cases(), strategies.channel_cases(), strategies.sliver_cases())
+)
+def test_split_recursion_kernel_matches_reference_on_random_domains(case):
+    """``split_run`` (the whole recursion, with its returns to the reference for
+    ring closures) gives the reference's nodes and quads on random faces."""
+    sf = as_size_function(case.size)
+    for poly in parse_geometry(case.geometry):
+        try:
+            loops = discretize_domain(poly, sf, np.deg2rad(30)).loops
+        except CadquadError:
+            continue  # a boundary the discretization rejects: not the kernel's business
+        P0, Q0, _ = split_loops(loops, sf, compiled=False)
+        P1, Q1, _ = split_loops(loops, sf, compiled=True)
+        np.testing.assert_array_equal(Q0, Q1)
+        np.testing.assert_array_equal(P0, P1)
