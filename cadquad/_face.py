@@ -18,7 +18,7 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
-from ._mapped import try_mapped
+from ._mapped import try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
@@ -76,7 +76,9 @@ class FaceOptions:
         four pipelines per face were most of the time spent on them.
     mapped : bool
         Mesh four-sided faces (four corners, opposite sides with equal
-        segment counts) by transfinite interpolation when that mesh is valid
+        segment counts) by transfinite interpolation, and other rectilinear
+        faces without holes (corners near multiples of 90°, segment counts
+        that close in index space) by submapping, when that mesh is valid
         and as good as the corners allow (``_mapped``, beyond the paper: a
         perfectly regular grid, at a fraction of the cost).
     """
@@ -161,6 +163,8 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     nb = sum(len(x) for x in loops)
     if opt.mapped and len(loops) == 1:
         done = try_mapped(loops[0])
+        if done is None:
+            done = try_submapped(loops[0])
         if done is not None:
             P, quads = done
             h = np.full(len(P), size.constant) if size.constant is not None else size(P)

@@ -1,4 +1,4 @@
-"""Structured fast path: transfinite interpolation on logically rectangular faces.
+"""Structured fast paths: transfinite interpolation and submapping.
 
 Beyond the paper. Most faces of machined and sheet parts are four-sided: one
 loop with four corners whose opposite sides carry equal segment counts (a
@@ -30,7 +30,7 @@ import numpy as np
 
 from ._geom2d import corner_jacobians
 
-__all__ = ["four_corners", "mapped_mesh"]
+__all__ = ["four_corners", "mapped_mesh", "try_mapped", "submap_mesh", "try_submapped"]
 
 #: a boundary node turning more than this (radians) is a corner of the face
 CORNER_TURN = np.deg2rad(30.0)
@@ -138,5 +138,143 @@ def try_mapped(X: np.ndarray):
         return None
     P, quads = mapped_mesh(X, corners)
     if corner_jacobians(P, quads).min() < corner_bound(X, corners):
+        return None
+    return P, quads
+
+
+# --------------------------------------------------------------------------------------
+# submapping: rectilinear faces (beyond the paper)
+# --------------------------------------------------------------------------------------
+#: a node's interior angle must be within this of a multiple of 90° to be submapped
+SUBMAP_TOL = np.deg2rad(30.0)
+#: Laplace solve: relative residual and iteration cap of the conjugate gradients
+_CG_TOL = 1e-12
+_CG_MAX = 2000
+
+
+def _index_walk(X: np.ndarray):
+    """Integer grid coordinates of the loop's nodes, or ``None`` if it is not rectilinear.
+
+    Each node's interior angle is rounded to a multiple of 90° (``k``: 1 a
+    convex corner, 2 a side node, 3 a reflex corner); walking the loop, the
+    direction turns by ``2 - k`` quarter turns at each node and every segment
+    is one step. The loop is submappable when the walk closes with one full
+    turn and visits no grid point twice (Whitehouse's and Ruiz-Gironès &
+    Sarrate's submapping, with the segment counts already fixed).
+    """
+    ang = _interior_angles(X)
+    k = np.rint(ang / (np.pi / 2)).astype(np.int64)
+    if (np.abs(ang - k * (np.pi / 2)) > SUBMAP_TOL).any() or ((k < 1) | (k > 3)).any():
+        return None
+    turn = 2 - k
+    if turn.sum() != 4:
+        return None
+    K = len(X)
+    # direction of the segment leaving node i: the turns at nodes 1..i
+    dirs = np.concatenate([[0], np.cumsum(turn[1:])]) % 4
+    step = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.int64)[dirs]
+    ij = np.concatenate([[[0, 0]], np.cumsum(step, axis=0)[:-1]])
+    if (np.cumsum(step, axis=0)[-1] != 0).any():
+        return None
+    if len(np.unique(ij[:, 0] * (4 * K + 1) + ij[:, 1])) != K:
+        return None
+    return ij - ij.min(0), k
+
+
+def submap_mesh(X: np.ndarray):
+    """Structured mesh of a rectilinear loop: ``(points, quads)`` or ``None``.
+
+    The cells of the loop's index polygon are the quads; interior grid
+    points become nodes placed by the discrete Laplace equation (each the
+    mean of its four neighbours, solved by conjugate gradients), which
+    reproduces a uniform grid exactly and spreads a graded boundary smoothly.
+    """
+    walk = _index_walk(X)
+    if walk is None:
+        return None
+    ij, _ = walk
+    K = len(X)
+    ni, nj = ij.max(0) + 1
+    grid = np.full((ni, nj), -1, dtype=np.int64)
+    grid[ij[:, 0], ij[:, 1]] = np.arange(K)
+    # cells inside the loop: even-odd test of the cell centres against the index polygon
+    ci, cj = np.meshgrid(np.arange(ni - 1) + 0.5, np.arange(nj - 1) + 0.5, indexing="ij")
+    e0, e1 = ij, np.roll(ij, -1, axis=0)
+    vert = e0[:, 0] == e1[:, 0]  # vertical edges (constant i) decide a ray along +i
+    ex, y0, y1 = (
+        e0[vert, 0],
+        np.minimum(e0[vert, 1], e1[vert, 1]),
+        np.maximum(e0[vert, 1], e1[vert, 1]),
+    )
+    cross = (
+        (ex[None, :] > ci.reshape(-1)[:, None])
+        & (y0[None, :] < cj.reshape(-1)[:, None])
+        & (y1[None, :] > cj.reshape(-1)[:, None])
+    )
+    inside = (cross.sum(1) % 2 == 1).reshape(ni - 1, nj - 1)
+    if not inside.any():
+        return None
+    used = np.zeros((ni, nj), dtype=bool)
+    for di in (0, 1):
+        for dj in (0, 1):
+            used[di : ni - 1 + di, dj : nj - 1 + dj] |= inside
+    interior = used & (grid < 0)
+    n_in = int(interior.sum())
+    grid[interior] = K + np.arange(n_in)
+    a, b = np.nonzero(inside)
+    quads = np.stack([grid[a, b], grid[a + 1, b], grid[a + 1, b + 1], grid[a, b + 1]], axis=1)
+    if (quads < 0).any():
+        return None
+    P = np.vstack([X, np.zeros((n_in, 2))])
+    if n_in:
+        ii, jj = np.nonzero(interior)
+        nb = np.stack([grid[ii + 1, jj], grid[ii - 1, jj], grid[ii, jj + 1], grid[ii, jj - 1]], 1)
+        if (nb < 0).any():
+            return None  # an interior point without four neighbours: not a grid face
+        P[K:] = _laplace(X, nb - K, K)
+    return P, quads
+
+
+def _laplace(X, nb, K):
+    """Interior positions with ``4 x_i - sum of neighbours = 0`` (fixed boundary)."""
+    n = len(nb)
+    inner = nb >= 0
+    rhs = np.zeros((n, 2))
+    for c in range(4):
+        bnd = ~inner[:, c]
+        rhs[bnd] += X[nb[bnd, c] + K]
+    idx = np.where(inner, nb, 0)
+
+    def A(x):
+        return 4.0 * x - (x[idx] * inner[..., None]).sum(1)
+
+    x = np.zeros((n, 2))
+    r = rhs - A(x)
+    p = r.copy()
+    rr = (r * r).sum(0)
+    stop = _CG_TOL * max(float((rhs * rhs).sum()), 1e-300)
+    for _ in range(_CG_MAX):
+        if rr.sum() <= stop:
+            break
+        Ap = A(p)
+        alpha = rr / np.maximum((p * Ap).sum(0), 1e-300)
+        x += alpha * p
+        r -= alpha * Ap
+        rr_new = (r * r).sum(0)
+        p = r + (rr_new / np.maximum(rr, 1e-300)) * p
+        rr = rr_new
+    return x
+
+
+def try_submapped(X: np.ndarray):
+    """``(points, quads)`` of a good submapped mesh of a rectilinear loop, or ``None``."""
+    done = submap_mesh(X)
+    if done is None:
+        return None
+    P, quads = done
+    ang = _interior_angles(X)
+    convex = ang < np.pi - CORNER_TURN
+    bound = float(min(0.6, 0.9 * np.sin(ang[convex]).min())) if convex.any() else 0.6
+    if corner_jacobians(P, quads).min() < bound:
         return None
     return P, quads

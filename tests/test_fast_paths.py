@@ -62,12 +62,43 @@ def test_unequal_opposite_sides_are_not_mapped():
     assert four_corners(X) is None
 
 
-def test_reflex_faces_are_not_mapped():
+def test_l_shape_is_submapped_to_a_regular_grid():
     L = Polygon([(0, 0), (2, 0), (2, 1), (1, 1), (1, 2), (0, 2)])
     m = cadquad.mesh(L, size=0.25)
-    assert cadquad.quality(m).sj_min > 0.5  # the general pipeline meshed it
-    loop = m.points[:24, :2]
-    assert four_corners(loop) is None
+    assert len(m.quads) == 64 - 16  # the 8 x 8 cells minus the cut-out 4 x 4
+    q = cadquad.quality(m)
+    assert q.sj_min > 0.999 and q.irregular_fraction == 0.0
+    loop = m.points[:32, :2]
+    assert four_corners(loop) is None  # not four-sided: submapped, not TFI
+
+
+def test_submapping_needs_a_closing_index_walk():
+    # an L whose arms disagree in segment counts cannot close in index space
+    from cadquad._mapped import submap_mesh
+
+    X = np.array(
+        [[0, 0], [1, 0], [2, 0], [2, 1], [1.5, 1], [1, 1], [1, 2], [0, 2], [0, 1]], dtype=float
+    )
+    assert submap_mesh(X) is None
+    X2 = np.array([[0, 0], [1, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2], [0, 1]], dtype=float)
+    P, Q = submap_mesh(X2)
+    assert len(Q) == 3 and corner_jacobians(P, Q).min() > 0.999
+
+
+def test_graded_rectilinear_face_is_submapped_smoothly():
+    # a T-shaped face with a graded size: interior nodes by the Laplace solve
+    T = Polygon([(0, 0), (3, 0), (3, 1), (2, 1), (2, 2), (1, 2), (1, 1), (0, 1)])
+    m = cadquad.mesh(T, size=lambda p: 0.08 + 0.1 * p[:, 0])
+    q = cadquad.quality(m)
+    assert q.sj_min > 0.3 and q.inverted == 0
+
+
+def test_hexagon_is_not_submapped():
+    from cadquad._mapped import submap_mesh
+
+    t = np.linspace(0, 2 * np.pi, 7)[:-1]
+    X = np.column_stack([np.cos(t), np.sin(t)])
+    assert submap_mesh(X) is None  # 120° corners are no multiple of 90°
 
 
 def test_four_sided_face_falls_back_when_tfi_is_poor():
