@@ -35,11 +35,9 @@ Every run of a tool on a part is a fresh child process with a timeout (a part
 that hangs or crashes does not stop the table). Unless ``--cold``, the child
 first meshes untimed a small domain and a small STEP part (numba's kernels,
 the OCP/STEP reader and gmsh's OCC import are then loaded): the times are
-warm. Warm is also another code path: with numba loaded, cadquad runs every
-face on the compiled kernels, while a fresh process runs faces of at most 200
-boundary nodes on the numpy reference (``cadquad/_face.py``) until a larger face
-loads numba; on parts of many small faces ``--cold`` times are therefore far
-above warm ones, not just by a one-time cost. The tools alternate per part
+warm. ``--cold`` gives what a one-shot user sees in a fresh process (numba's
+cache itself stays as it is: see ``cadquad._kernels`` for what a fresh install
+does). The tools alternate per part
 (cadquad then gmsh, ``--repeats`` times); the table gives the median
 (``--best``: the minimum) over repeats and the ratio cadquad / gmsh (above 1:
 cadquad is slower). Timings are printed, never asserted.

@@ -10,6 +10,16 @@ alternately (cadquad first on even repeats, gmsh first on odd ones) so that a
 slow phase of the machine hurts both alike; the table gives medians and the
 ratio cadquad / gmsh (above 1: cadquad is slower).
 
+Size fields: the dock at h = 0.02 given as a constant, as a Python callable,
+as ``BoundarySizes`` and as a ``BackgroundMesh`` (each returning 0.02
+everywhere), so every row makes the same mesh and the ratio to the constant
+row is what the size field costs.
+
+The comb from STEP: the dock face written to a STEP file (build123d), meshed
+from the file by ``cadquad.mesh(path, size=callable)`` and by gmsh
+(``occ.importShapes`` of the same file, the same Python callable through
+``setSizeCallback``), alternately.
+
 Multi-face part: a build123d plate with a grid of pockets (many planar faces)
 meshed by ``cadquad.mesh(part, size, workers=N)``; skipped, saying why, when
 build123d or the OCP adapter is not available.
@@ -90,6 +100,117 @@ def single_faces(repeats: int, scale: float) -> None:
     )
 
 
+class _Flat:
+    """``h`` everywhere, as a Python callable on model points (picklable)."""
+
+    def __init__(self, h):
+        self.h = h
+
+    def __call__(self, p):
+        import numpy as np
+
+        return np.full(len(p), self.h)
+
+
+def size_fields(repeats: int, scale: float) -> None:
+    import numpy as np
+
+    import cadquad
+
+    g = CATALOGUE["dock"].geometry
+    h = 0.02 * scale
+    ext = np.asarray(g.exterior.coords)[:-1]
+    x0, y0, x1, y1 = g.bounds
+    gx, gy = np.meshgrid(np.linspace(x0, x1, 31), np.linspace(y0, y1, 31))
+    pts = np.column_stack([gx.ravel(), gy.ravel()])
+    a = (np.arange(30)[:, None] * 31 + np.arange(30)[None, :]).ravel()
+    tri = np.concatenate(
+        [np.column_stack([a, a + 1, a + 32]), np.column_stack([a, a + 32, a + 31])]
+    )
+    cases = [
+        ("constant", h),
+        ("callable", _Flat(h)),
+        ("BoundarySizes", cadquad.BoundarySizes(ext, np.full(len(ext), h))),
+        ("BackgroundMesh", cadquad.BackgroundMesh(pts, tri, np.full(len(pts), h))),
+    ]
+    print(f"### Size fields (dock, h = {h:g} everywhere)\n")
+    print("| size | quads | median s | CPU s | ratio to constant |\n|---|---:|---:|---:|---:|")
+    times = {name: [] for name, _ in cases}
+    cpus = {name: [] for name, _ in cases}
+    quads = {}
+    for _ in range(repeats):
+        for name, size in cases:
+            m, t, c = timed_cpu(cadquad.mesh, g, size=size)
+            times[name].append(t)
+            cpus[name].append(c)
+            quads[name] = m.n_quads
+    base = median(times["constant"])
+    for name, _ in cases:
+        t = median(times[name])
+        print(
+            f"| {name} | {quads[name]} | {fmt(t, '.2f')} | {fmt(median(cpus[name]), '.2f')} "
+            f"| {fmt(_ratio(t, base), '.2f')} |"
+        )
+    print()
+
+
+def comb_from_step(repeats: int, scale: float) -> None:
+    import os
+    import tempfile
+    import time
+
+    import cadquad
+
+    try:
+        import build123d as bd
+    except ImportError as exc:
+        print(f"### The comb from STEP\n\nskipped: {exc}\n")
+        return
+    g = CATALOGUE["dock"].geometry
+    h = 0.02 * scale
+    face = bd.Face(bd.Wire.make_polygon([(x, y, 0) for x, y in g.exterior.coords[:-1]]))
+    path = os.path.join(tempfile.mkdtemp(), "comb.step")
+    bd.export_step(face, path)
+    size = _Flat(h)
+
+    def gmsh_step():
+        import gmsh
+        from gmsh_peer import QUAD_OPTIONS, _extract, _set_size
+
+        gmsh.initialize(interruptible=False)
+        try:
+            gmsh.option.setNumber("General.Terminal", 0)
+            gmsh.option.setNumber("General.NumThreads", 1)
+            t0 = time.perf_counter()
+            gmsh.model.occ.importShapes(path)
+            gmsh.model.occ.synchronize()
+            _set_size(gmsh, size)
+            for name, value in QUAD_OPTIONS.items():
+                gmsh.option.setNumber(name, value)
+            gmsh.model.mesh.generate(2)
+            _, quads, tris = _extract(gmsh)
+            return len(quads), len(tris), time.perf_counter() - t0
+        finally:
+            gmsh.finalize()
+
+    print(f"### The comb from STEP, callable size h = {h:g}\n")
+    t_cq, t_gm = [], []
+    for rep in range(repeats):
+        for tool in ("cadquad", "gmsh") if rep % 2 == 0 else ("gmsh", "cadquad"):
+            if tool == "cadquad":
+                m, t, _ = timed_cpu(cadquad.mesh, path, size=size)
+                t_cq.append(t)
+                n_cq = m.n_quads
+            else:
+                n_gm, n_tri, t = gmsh_step()
+                t_gm.append(t)
+    a, b = median(t_cq), median(t_gm)
+    print("| cadquad quads | gmsh quads | gmsh tris left | cadquad s | gmsh s | ratio |")
+    print("|---:|---:|---:|---:|---:|---:|")
+    ratio = fmt(_ratio(a, b), ".2f")
+    print(f"| {n_cq} | {n_gm} | {n_tri} | {fmt(a, '.2f')} | {fmt(b, '.2f')} | {ratio} |\n")
+
+
 def pocketed_plate(n: int = 4, width: float = 4.0):
     """A 4 x 4 x 0.5 plate with an n x n grid of 0.6 x 0.6 x 0.3 pockets (build123d)."""
     import build123d as bd
@@ -158,6 +279,8 @@ def main(argv=None) -> int:
     print("## Speed: cadquad vs gmsh\n")
     print(machine_header() + "\n")
     single_faces(repeats, scale)
+    size_fields(repeats, scale)
+    comb_from_step(repeats, scale)
     if not args.no_part:
         multi_face(args.part_size * scale, repeats)
     return 0
