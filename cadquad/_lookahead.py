@@ -191,7 +191,7 @@ class _Topo:
             P[a], P[c] = old_a, old_c
             self.xy[a] = old_a.tolist()
 
-        return list(self.inc[a]), undo
+        return sorted(self.inc[a]), undo  # ascending: the order of second moves
 
     def around_ok(self, ks):
         return all(self.quad_ok(self.quads[j]) for j in ks if self.alive[j])
@@ -228,7 +228,7 @@ def _best_at(t: _Topo, v: int):
     mesh is left as it was. ``nodes`` are the nodes of every quad they touch.
     """
     best = None
-    for kind, mv in list(t.moves_of(list(t.inc[v]))):
+    for kind, mv in list(t.moves_of(sorted(t.inc[v]))):
         g1 = t.gain(kind, mv)
         if g1 > _SLACK or (best is not None and g1 >= best[0] and g1 < 0):
             continue
