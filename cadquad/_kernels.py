@@ -1,8 +1,9 @@
 """Compiled kernels (optional: used when numba is installed).
 
 Each kernel is a line-by-line transcription of its reference in
-``_split.py``, ``_smooth.py`` or ``_glide.py`` (same formulas, same
-evaluation order, same candidate order), so both give the same mesh;
+``_split.py``, ``_smooth.py``, ``_glide.py`` or ``_lookahead.py`` (same
+formulas, same evaluation order, same candidate order), so both give the
+same mesh;
 ``tests/test_kernels.py`` checks it. numba is imported (and the kernels
 compiled, or loaded from numba's on-disk cache) on the first mesh that
 wants them, never at ``import cadquad``. ``CADQUAD_NO_NUMBA=1`` forces the
@@ -44,7 +45,7 @@ _WORK = 0  # boundary nodes meshed by this process with compiled=None
 #: boundary nodes after which loading the kernels pays for itself
 _LOAD_AFTER = 200
 #: the kernels whose cache index tells whether the cache is warm
-_PUBLIC = ("best_split", "six_choice", "sweep_color", "min_corner_det", "glide")
+_PUBLIC = ("best_split", "six_choice", "sweep_color", "min_corner_det", "glide", "lookahead")
 
 
 def _disabled() -> bool:

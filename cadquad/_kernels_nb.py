@@ -1,4 +1,4 @@
-"""numba transcriptions of the hot loops: splitter, smoother, glide (see ``_kernels``)."""
+"""numba transcriptions of the hot loops: splitter, smoother, glide, look-ahead (``_kernels``)."""
 
 from __future__ import annotations
 
@@ -1748,3 +1748,486 @@ def split_run(
             ns += 1
             top += plen
     return 0, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed
+
+
+# -- two-move look-ahead (reference: ``_lookahead``) ---------------------------
+# A move is 15 ints: kind (0 swap, 1 collapse), then a swap's 14 ints (as in
+# the glide) or a collapse's k, a, b, c, d (quad k merged along its diagonal
+# a-c, see ``_Topo.collapses_of``). The undo log holds rows of 6 ints:
+# (0, k, quad) restores quad k, (1, k, ...) revives quad k, (2, v, ...) puts
+# node v back at its position in the float log.
+_LMV = 15
+
+
+@nb.njit(cache=True)
+def _l_set(quads, inc, cnt, d, val, k, q0, q1, q2, q3):
+    """Reference: ``_Topo._set``; a quad of -1s is empty (a collapsed quad).
+
+    False when a node would exceed its incidence slots.
+    """
+    for i in range(4):
+        v = quads[k, i]
+        if v < 0:
+            continue
+        for s in range(cnt[v]):
+            if inc[v, s] == k:
+                cnt[v] -= 1
+                inc[v, s] = inc[v, cnt[v]]
+                break
+        d[v] -= 1
+        val[v] -= 1
+    quads[k, 0] = q0
+    quads[k, 1] = q1
+    quads[k, 2] = q2
+    quads[k, 3] = q3
+    ok = True
+    for i in range(4):
+        v = quads[k, i]
+        if v < 0:
+            continue
+        present = False
+        for s in range(cnt[v]):
+            if inc[v, s] == k:
+                present = True
+                break
+        if not present:
+            if cnt[v] == inc.shape[1]:
+                ok = False
+            else:
+                inc[v, cnt[v]] = k
+                cnt[v] += 1
+        d[v] += 1
+        val[v] += 1
+    return ok
+
+
+@nb.njit(cache=True)
+def _l_log_quad(quads, log, nlog, k):
+    log[nlog, 0] = 0
+    log[nlog, 1] = k
+    for x in range(4):
+        log[nlog, 2 + x] = quads[k, x]
+    return nlog + 1
+
+
+@nb.njit(cache=True)
+def _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, mark):
+    """Undo the log back to ``mark``; returns ``(mark, ok)``."""
+    ok = True
+    for e in range(nlog - 1, mark - 1, -1):
+        t = log[e, 0]
+        k = log[e, 1]
+        if t == 0:
+            ok = (
+                _l_set(quads, inc, cnt, d, val, k, log[e, 2], log[e, 3], log[e, 4], log[e, 5])
+                and ok
+            )
+        elif t == 1:
+            alive[k] = True
+        else:
+            P[k, 0] = flog[e, 0]
+            P[k, 1] = flog[e, 1]
+    return mark, ok
+
+
+@nb.njit(cache=True)
+def _l_in(quads, j, v):
+    return quads[j, 0] == v or quads[j, 1] == v or quads[j, 2] == v or quads[j, 3] == v
+
+
+@nb.njit(cache=True)
+def _l_moves(quads, inc, cnt, val, fix, alive, ks, nk, out):
+    """Reference: ``_Topo.moves_of`` (swaps, then collapses, of each quad); returns the count."""
+    n = 0
+    hexa = np.empty(6, dtype=np.int64)
+    for r in range(nk):
+        k = ks[r]
+        if not alive[k]:
+            continue
+        # swaps_of(k)
+        for i in range(4):
+            a = quads[k, i]
+            b = quads[k, (i + 1) % 4]
+            k2 = -1
+            count = 0
+            for s in range(cnt[a]):
+                j = inc[a, s]
+                if j == k:
+                    continue
+                if _l_in(quads, j, b):
+                    k2 = j
+                    count += 1
+            if count != 1:
+                continue
+            jb = 0
+            while quads[k2, jb] != b:
+                jb += 1
+            if quads[k2, (jb + 1) % 4] != a:
+                continue
+            hexa[0] = b
+            hexa[1] = quads[k, (i + 2) % 4]
+            hexa[2] = quads[k, (i + 3) % 4]
+            hexa[3] = a
+            hexa[4] = quads[k2, (jb + 2) % 4]
+            hexa[5] = quads[k2, (jb + 3) % 4]
+            distinct = True
+            for x in range(6):
+                for y in range(x + 1, 6):
+                    if hexa[x] == hexa[y]:
+                        distinct = False
+            if not distinct:
+                continue
+            for sdiag in (1, 2):
+                out[n, 0] = 0
+                out[n, 1] = k
+                out[n, 2] = k2
+                for x in range(4):
+                    out[n, 3 + x] = hexa[(sdiag + x) % 6]
+                for x in range(4):
+                    out[n, 7 + x] = hexa[(sdiag + 3 + x) % 6]
+                out[n, 11] = a
+                out[n, 12] = b
+                out[n, 13] = hexa[sdiag]
+                out[n, 14] = hexa[sdiag + 3]
+                n += 1
+        # collapses_of(k)
+        for i in range(2):
+            a = quads[k, i]
+            b = quads[k, i + 1]
+            c = quads[k, i + 2]
+            dd = quads[k, (i + 3) % 4]
+            if fix[a] or fix[c] or val[a] != 3 or val[c] != 3:
+                continue
+            if not (cnt[a] == val[a] and cnt[c] == val[c]):
+                continue
+            if val[b] < 4 or val[dd] < 4:
+                continue
+            common = 0
+            for s in range(cnt[a]):
+                if _l_in(quads, inc[a, s], c):
+                    common += 1
+            if common > 1:
+                continue
+            out[n, 0] = 1
+            out[n, 1] = k
+            out[n, 2] = a
+            out[n, 3] = b
+            out[n, 4] = c
+            out[n, 5] = dd
+            n += 1
+    return n
+
+
+@nb.njit(cache=True)
+def _l_gain(d, mv):
+    """Reference: ``_Topo.gain``."""
+    if mv[0] == 0:
+        return 4 - 2 * (d[mv[11]] + d[mv[12]]) + 2 * (d[mv[13]] + d[mv[14]])
+    a = mv[2]
+    b = mv[3]
+    c = mv[4]
+    dd = mv[5]
+    return (d[b] - 1) ** 2 + (d[dd] - 1) ** 2 - d[a] ** 2 - d[c] ** 2 - d[b] ** 2 - d[dd] ** 2
+
+
+@nb.njit(cache=True)
+def _l_nodes(quads, ks, nk, buf, n):
+    """Reference: ``_nodes_of``: appends the nodes of quads ``ks`` (repeats kept)."""
+    for r in range(nk):
+        for x in range(4):
+            v = quads[ks[r], x]
+            if v >= 0:
+                buf[n] = v
+                n += 1
+    return n
+
+
+@nb.njit(cache=True)
+def _l_move_nodes(quads, inc, cnt, mv, buf, n):
+    """Reference: ``_nodes_of(t, _quads_of(kind, mv, t))``, appended to ``buf``."""
+    if mv[0] == 0:
+        for k in (mv[1], mv[2]):
+            for x in range(4):
+                buf[n] = quads[k, x]
+                n += 1
+        return n
+    for v in (mv[2], mv[4]):
+        n = _l_nodes(quads, inc[v], cnt[v], buf, n)
+    return n
+
+
+@nb.njit(cache=True)
+def _l_apply(quads, inc, cnt, d, val, alive, P, fix, cg, mv, log, flog, nlog, touched):
+    """Reference: ``_Topo.apply``. Returns ``(touched quads or -1, nlog, ok)``.
+
+    The touched quads go to ``touched`` (a collapse's in ascending order);
+    ``ok`` is False on incidence overflow.
+    """
+    if mv[0] == 0:
+        if not (
+            _g_quad_ok(P, fix, mv[3], mv[4], mv[5], mv[6], cg)
+            and _g_quad_ok(P, fix, mv[7], mv[8], mv[9], mv[10], cg)
+        ):
+            return -1, nlog, True
+        k = mv[1]
+        k2 = mv[2]
+        nlog = _l_log_quad(quads, log, nlog, k)
+        nlog = _l_log_quad(quads, log, nlog, k2)
+        ok = _l_set(quads, inc, cnt, d, val, k, mv[3], mv[4], mv[5], mv[6])
+        ok = _l_set(quads, inc, cnt, d, val, k2, mv[7], mv[8], mv[9], mv[10]) and ok
+        touched[0] = k
+        touched[1] = k2
+        return 2, nlog, ok
+    mark = nlog
+    k = mv[1]
+    a = mv[2]
+    c = mv[4]
+    log[nlog, 0] = 2
+    log[nlog, 1] = a
+    flog[nlog, 0] = P[a, 0]
+    flog[nlog, 1] = P[a, 1]
+    nlog += 1
+    P[a, 0] = 0.5 * (P[a, 0] + P[c, 0])
+    P[a, 1] = 0.5 * (P[a, 1] + P[c, 1])
+    ring = inc[c, : cnt[c]].copy()
+    ok = True
+    for j in ring:
+        if j == k:
+            continue
+        nlog = _l_log_quad(quads, log, nlog, j)
+        q = quads[j].copy()
+        for x in range(4):
+            if q[x] == c:
+                q[x] = a
+        ok = _l_set(quads, inc, cnt, d, val, j, q[0], q[1], q[2], q[3]) and ok
+    nlog = _l_log_quad(quads, log, nlog, k)
+    ok = _l_set(quads, inc, cnt, d, val, k, -1, -1, -1, -1) and ok
+    log[nlog, 0] = 1
+    log[nlog, 1] = k
+    nlog += 1
+    alive[k] = False
+    nt = cnt[a]
+    touched[:nt] = np.sort(inc[a, :nt])
+    if not ok:
+        return nt, nlog, False
+    for r in range(nt):
+        j = touched[r]
+        if alive[j] and not _g_quad_ok(
+            P, fix, quads[j, 0], quads[j, 1], quads[j, 2], quads[j, 3], cg
+        ):
+            nlog, ok = _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, mark)
+            return -1, nlog, ok
+    return nt, nlog, True
+
+
+@nb.njit(cache=True)
+def _l_best_at(quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes):
+    """Reference: ``_best_at``. Returns ``(gain, moves, nodes, ok)``; no move: ``moves == 0``.
+
+    The best moves go to ``bmv``, the nodes of the quads they touch to
+    ``bnodes``; the mesh is left as it was.
+    """
+    cap = inc.shape[1]
+    ks = np.sort(inc[v, : cnt[v]])
+    cand = np.empty((10 * len(ks), _LMV), dtype=np.int64)
+    nc = _l_moves(quads, inc, cnt, val, fix, alive, ks, len(ks), cand)
+    t1 = np.empty(cap, dtype=np.int64)
+    t2 = np.empty(cap, dtype=np.int64)
+    cand2 = np.empty((10 * cap, _LMV), dtype=np.int64)
+    before = np.empty(8 * cap + 8, dtype=np.int64)
+    fnodes = np.empty(20 * cap + 8, dtype=np.int64)
+    cnodes = np.empty(20 * cap + 8, dtype=np.int64)
+    fmv = np.empty((2, _LMV), dtype=np.int64)
+    nbest = 0
+    bg = 0
+    bn = 0
+    for r in range(nc):
+        mv = cand[r]
+        g1 = _l_gain(d, mv)
+        if g1 > slack or (nbest > 0 and g1 >= bg and g1 < 0):
+            continue
+        nb0 = _l_move_nodes(quads, inc, cnt, mv, before, 0)
+        nt1, nlog, ok = _l_apply(quads, inc, cnt, d, val, alive, P, fix, cg, mv, log, flog, 0, t1)
+        if not ok:
+            return 0, 0, 0, False
+        if nt1 < 0:
+            continue
+        nfound = 0
+        fg = 0
+        fn = 0
+        if g1 < 0:
+            nfound = 1
+            fg = g1
+            fmv[0] = mv
+            fnodes[:nb0] = before[:nb0]
+            fn = _l_nodes(quads, t1, nt1, fnodes, nb0)
+        else:
+            nc2 = _l_moves(quads, inc, cnt, val, fix, alive, t1, nt1, cand2)
+            for r2 in range(nc2):
+                mv2 = cand2[r2]
+                g2 = _l_gain(d, mv2)
+                if g1 + g2 >= 0 or (nfound > 0 and g1 + g2 >= fg):
+                    continue
+                cnodes[:nb0] = before[:nb0]
+                n2 = _l_move_nodes(quads, inc, cnt, mv2, cnodes, nb0)
+                mark = nlog
+                nt2, nlog, ok = _l_apply(
+                    quads, inc, cnt, d, val, alive, P, fix, cg, mv2, log, flog, nlog, t2
+                )
+                if not ok:
+                    return 0, 0, 0, False
+                if nt2 < 0:
+                    continue
+                nfound = 2
+                fg = g1 + g2
+                fmv[0] = mv
+                fmv[1] = mv2
+                fn = _l_nodes(quads, t2, nt2, cnodes, n2)
+                fnodes[:fn] = cnodes[:fn]
+                nlog, ok = _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, mark)
+                if not ok:
+                    return 0, 0, 0, False
+        nlog, ok = _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, 0)
+        if not ok:
+            return 0, 0, 0, False
+        if nfound > 0 and (nbest == 0 or fg < bg):
+            nbest = nfound
+            bg = fg
+            bmv[:nfound] = fmv[:nfound]
+            bn = fn
+            bnodes[:fn] = fnodes[:fn]
+    return bg, nbest, bn, True
+
+
+@nb.njit(cache=True)
+def _l_grow(quads, inc, cnt, nodes, mark, stamp):
+    """Reference: ``_grow``: ``nodes`` and the nodes of their quads (unsorted)."""
+    out = [np.int64(0)]
+    out.pop()
+    for v in nodes:
+        if mark[v] != stamp:
+            mark[v] = stamp
+            out.append(v)
+    for v in nodes:
+        for s in range(cnt[v]):
+            k = inc[v, s]
+            for x in range(4):
+                w = quads[k, x]
+                if mark[w] != stamp:
+                    mark[w] = stamp
+                    out.append(w)
+    return np.array(out, dtype=np.int64)
+
+
+@nb.njit(cache=True)
+def lookahead(P, quads, val, ideal, fix, cg, max_passes, slack, extra):
+    """Reference: ``_lookahead.lookahead_cleanup`` on the patch ``quads`` (changed in place).
+
+    ``P`` (moved by collapses) and ``val`` (global valences) are changed in
+    place too. Returns ``(ok, alive)``: ``alive`` flags the quads that were
+    not collapsed; ``ok`` is False if a node outgrew its ``extra`` spare
+    incidence slots (the caller then falls back to the reference).
+    """
+    N = P.shape[0]
+    M = quads.shape[0]
+    cnt = np.zeros(N, dtype=np.int64)
+    for k in range(M):
+        for i in range(4):
+            v = quads[k, i]
+            first = True
+            for x in range(i):
+                if quads[k, x] == v:
+                    first = False
+            if first:
+                cnt[v] += 1
+    cap = int(cnt.max()) + extra
+    inc = np.empty((N, cap), dtype=np.int64)
+    fill = np.zeros(N, dtype=np.int64)
+    for k in range(M):
+        for i in range(4):
+            v = quads[k, i]
+            first = True
+            for x in range(i):
+                if quads[k, x] == v:
+                    first = False
+            if first:
+                inc[v, fill[v]] = k
+                fill[v] += 1
+    d = val - ideal
+    alive = np.ones(M, dtype=np.bool_)
+    nl = 4 * cap + 16
+    log = np.empty((nl, 6), dtype=np.int64)
+    flog = np.empty((nl, 2))
+    bmv = np.empty((2, _LMV), dtype=np.int64)
+    bnodes = np.empty(20 * cap + 8, dtype=np.int64)
+    t1 = np.empty(cap, dtype=np.int64)
+    used = np.zeros(N, dtype=np.bool_)
+    mark = np.full(N, -1, dtype=np.int64)
+    stamp = 0
+    visit = np.flatnonzero(cnt > 0)
+    for _ in range(max_passes):
+        f_g = [np.int64(0)]
+        f_g.pop()
+        f_mv = [bmv[:0].copy()]
+        f_mv.pop()
+        f_nodes = [bnodes[:0].copy()]
+        f_nodes.pop()
+        f_key = [np.int64(0)]
+        f_key.pop()
+        for v in visit:
+            if fix[v] or d[v] == 0 or cnt[v] != val[v]:
+                continue
+            g, nmv, nn, ok = _l_best_at(
+                quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes
+            )
+            if not ok:
+                return False, alive
+            if nmv > 0:
+                f_g.append(g)
+                f_mv.append(bmv[:nmv].copy())
+                f_nodes.append(bnodes[:nn].copy())
+                f_key.append(g * N + v)  # sorts as (gain, node)
+        order = np.argsort(np.array(f_key, dtype=np.int64))
+        used[:] = False
+        used_list = [np.int64(0)]
+        used_list.pop()
+        made = 0
+        for e in order:
+            nodes = f_nodes[e]
+            clash = False
+            for w in nodes:
+                if used[w]:
+                    clash = True
+                    break
+            if clash:
+                continue
+            moves = f_mv[e]
+            nlog = 0
+            done = True
+            for r in range(moves.shape[0]):
+                nt, nlog, ok = _l_apply(
+                    quads, inc, cnt, d, val, alive, P, fix, cg, moves[r], log, flog, nlog, t1
+                )
+                if not ok:
+                    return False, alive
+                if nt < 0:
+                    done = False
+                    break
+            if done:
+                for w in nodes:
+                    if not used[w]:
+                        used[w] = True
+                        used_list.append(w)
+                made += 1
+            else:
+                nlog, ok = _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, 0)
+                if not ok:
+                    return False, alive
+        if not made:
+            break
+        # a node's best pair of moves changes only if its neighbourhood did
+        stamp += 1
+        grown = _l_grow(quads, inc, cnt, np.array(used_list, dtype=np.int64), mark, stamp)
+        stamp += 1
+        visit = np.sort(_l_grow(quads, inc, cnt, grown, mark, stamp))
+    return True, alive

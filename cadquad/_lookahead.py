@@ -26,6 +26,7 @@ import collections
 
 import numpy as np
 
+from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 from ._swap import ideal_valence
 
@@ -35,6 +36,9 @@ __all__ = ["lookahead_cleanup"]
 _SLACK = 0
 #: rings of quads around the irregular nodes that a pair of moves can reach
 _RINGS = 3
+#: spare incidence slots per node in the kernel beyond the largest valence
+#: (a collapse or a swap adds at most a few quads to a node)
+_EXTRA = 16
 
 
 class _Topo:
@@ -292,7 +296,9 @@ def _patch(quads, fixed, ideal, rings: int = _RINGS) -> np.ndarray:
     return np.flatnonzero(sel)
 
 
-def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUARD):
+def lookahead_cleanup(
+    P, quads, fixed, max_passes: int = 8, guard: float = _GUARD, compiled: bool = False
+):
     """Lower the valence deviation by single and paired moves; returns ``P, quads``.
 
     Each pass finds the best sequence at every irregular free node on the
@@ -303,6 +309,10 @@ def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUAR
     loaded: a pair of moves reaches no further, and a regular region costs
     nothing. ``P`` is copied (collapses move nodes); nodes left unused are
     dropped by the caller.
+
+    ``compiled`` runs the numba transcription (``_kernels_nb.lookahead``),
+    which gives the same ``P`` and quads; should a node outgrow the kernel's
+    incidence slots, the face falls back to this reference.
     """
     P = np.array(P, dtype=np.float64, copy=True)
     quads = np.asarray(quads, dtype=np.int64)
@@ -310,6 +320,11 @@ def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUAR
     patch = _patch(quads, fixed, ideal)
     if not len(patch):
         return P, quads
+    kernels = get_kernels() if compiled else None
+    if kernels is not None:
+        got = _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch)
+        if got is not None:
+            return got
     t = _Topo(P, quads, fixed, guard, patch, ideal)
     visit = sorted(t.inc)
     for _ in range(max_passes):
@@ -350,3 +365,22 @@ def lookahead_cleanup(P, quads, fixed, max_passes: int = 8, guard: float = _GUAR
         else:
             keep[g] = False
     return P, out[keep]
+
+
+def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch, extra=None):
+    """``lookahead_cleanup`` by the kernel, or None if a node outgrew its slots."""
+    extra = _EXTRA if extra is None else extra
+    Pk = np.ascontiguousarray(P, dtype=np.float64).copy()
+    lq = np.ascontiguousarray(quads[patch])
+    val = np.bincount(quads.ravel(), minlength=len(P)).astype(np.int64)
+    fix = np.ascontiguousarray(fixed, dtype=bool)
+    ok, alive = kernels.lookahead(
+        Pk, lq, val, ideal, fix, float(np.cos(guard)), max_passes, _SLACK, extra
+    )
+    if not ok:
+        return None
+    out = quads.copy()
+    out[patch[alive]] = lq[alive]
+    keep = np.ones(len(quads), dtype=bool)
+    keep[patch[~alive]] = False
+    return Pk, out[keep]

@@ -160,7 +160,7 @@ def make_up(
             before = quads
             quads = swap_edges(P, quads, fixed, guard=guard, near=near, compiled=compiled)
             if lookahead and near is None:
-                P, quads = lookahead_cleanup(P, quads, fixed, guard=guard)
+                P, quads = lookahead_cleanup(P, quads, fixed, guard=guard, compiled=compiled)
             if not changed and np.array_equal(before, quads):
                 break
         if rnd or not (swaps and glide):

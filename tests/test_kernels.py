@@ -13,10 +13,11 @@ from cadquad import CadquadError
 from cadquad._geometry import discretize_domain, parse_geometry
 from cadquad._glide import glide_cleanup
 from cadquad._kernels import get_kernels
+from cadquad._lookahead import lookahead_cleanup
 from cadquad._makeup import make_up
 from cadquad._sizes import as_size_function
 from cadquad._smooth import smooth_points
-from cadquad._split import split_loops
+from cadquad._split import FLAT_ANGLE_GUARD, split_loops
 
 pytestmark = pytest.mark.skipif(get_kernels() is None, reason="numba is not installed")
 
@@ -141,3 +142,86 @@ def test_split_recursion_kernel_matches_reference_on_random_domains(case):
         P1, Q1, _ = split_loops(loops, sf, compiled=True)
         np.testing.assert_array_equal(Q0, Q1)
         np.testing.assert_array_equal(P0, P1)
+
+
+def _made_up_without_lookahead(loops, sf):
+    P, Q, h = split_loops(loops, sf)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[: sum(len(lp) for lp in loops)] = True
+    P, Q, h, fixed = make_up(P, Q, h, fixed, lookahead=False, glide=False)
+    return P, Q, fixed
+
+
+def _lookahead_both(P, Q, fixed):
+    """The reference's and the kernel's look-ahead, checked equal; whether it changed the mesh."""
+    Pa, Qa = lookahead_cleanup(P, Q, fixed, compiled=False)
+    Pb, Qb = lookahead_cleanup(P, Q, fixed, compiled=True)
+    np.testing.assert_array_equal(Qa, Qb)
+    np.testing.assert_array_equal(Pa, Pb)
+    return Qa.shape != Q.shape or bool((Qa != Q).any())
+
+
+def test_lookahead_kernel_matches_reference():
+    """The numba look-ahead gives the reference's nodes and quads, and makes moves on most faces."""
+    names = NAMES + ["rail", "gear"]
+    moved = []
+    for name in names:
+        loops, sf = _loops(name)
+        if _lookahead_both(*_made_up_without_lookahead(loops, sf)):
+            moved.append(name)
+    # on the others the swaps and eliminations of make-up leave it nothing
+    assert len(moved) > len(names) / 2, moved
+    assert {"rail", "gear", "rail_coarse", "coastline_coarse"} <= set(moved), moved
+
+
+def test_lookahead_kernel_falls_back_when_a_node_outgrows_its_slots(monkeypatch):
+    """With no spare incidence slots the kernel reports overflow and the reference is used."""
+    import cadquad._lookahead as la
+    from cadquad._swap import ideal_valence
+
+    loops, sf = _loops("rail_coarse")
+    P, Q, fixed = _made_up_without_lookahead(loops, sf)
+    ideal = ideal_valence(P, Q, fixed)
+    patch = la._patch(Q, fixed, ideal)
+    args = (get_kernels(), P, Q, fixed, 8, FLAT_ANGLE_GUARD, ideal, patch)
+    assert la._lookahead_kernel(*args) is not None
+    assert la._lookahead_kernel(*args, extra=0) is None  # a swap there outgrows the slots
+    Pa, Qa = lookahead_cleanup(P, Q, fixed, compiled=False)
+    monkeypatch.setattr(la, "_EXTRA", 0)
+    Pb, Qb = lookahead_cleanup(P, Q, fixed, compiled=True)  # through the fallback
+    np.testing.assert_array_equal(Qa, Qb)
+    np.testing.assert_array_equal(Pa, Pb)
+
+
+_LOOKAHEAD_MOVES = []
+
+
+# derandomized: the same 25 faces every run, so the count of faces the
+# look-ahead changed (the next test) is reproducible
+@settings(
+    max_examples=25,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+@given(
+    case=st.one_of(strategies.star_cases(), strategies.channel_cases(), strategies.sliver_cases())
+)
+def test_lookahead_kernel_matches_reference_on_random_domains(case):
+    """The numba look-ahead gives the reference's nodes and quads on random faces."""
+    sf = as_size_function(case.size)
+    for poly in parse_geometry(case.geometry):
+        try:
+            loops = discretize_domain(poly, sf, np.deg2rad(30)).loops
+        except CadquadError:
+            continue
+        _LOOKAHEAD_MOVES.append(_lookahead_both(*_made_up_without_lookahead(loops, sf)))
+
+
+def test_lookahead_kernel_moved_on_most_random_domains():
+    """The random faces above gave the look-ahead work to do (else they would test little)."""
+    print(f"look-ahead changed {sum(_LOOKAHEAD_MOVES)} of {len(_LOOKAHEAD_MOVES)} random faces")
+    if len(_LOOKAHEAD_MOVES) < 10:
+        pytest.skip("the random-domain test did not run first")
+    assert sum(_LOOKAHEAD_MOVES) >= len(_LOOKAHEAD_MOVES) / 3, _LOOKAHEAD_MOVES
