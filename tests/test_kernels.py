@@ -174,6 +174,23 @@ def test_lookahead_kernel_matches_reference():
     assert {"rail", "gear", "rail_coarse", "coastline_coarse"} <= set(moved), moved
 
 
+def test_lookahead_kernel_matches_reference_with_collapses():
+    """On the raw split (no make-up: 3-3 diagonals left) the look-ahead collapses quads,
+    moving nodes to midpoints; the kernel does the same collapses, to the bit."""
+    collapsed = []
+    for name in NAMES + ["rail", "gear"]:
+        loops, sf = _loops(name)
+        P, Q, h = split_loops(loops, sf)
+        fixed = np.zeros(len(P), dtype=bool)
+        fixed[: sum(len(lp) for lp in loops)] = True
+        _lookahead_both(P, Q, fixed)
+        Pa, Qa = lookahead_cleanup(P, Q, fixed, compiled=False)
+        if len(Qa) < len(Q):
+            assert (Pa != P).any()  # a collapse moved a node to the midpoint
+            collapsed.append(name)
+    assert {"gear_coarse", "dock_coarse", "gear"} <= set(collapsed), collapsed
+
+
 def test_lookahead_kernel_falls_back_when_a_node_outgrows_its_slots(monkeypatch):
     """With no spare incidence slots the kernel reports overflow and the reference is used."""
     import cadquad._lookahead as la
@@ -209,7 +226,8 @@ _LOOKAHEAD_MOVES = []
     case=st.one_of(strategies.star_cases(), strategies.channel_cases(), strategies.sliver_cases())
 )
 def test_lookahead_kernel_matches_reference_on_random_domains(case):
-    """The numba look-ahead gives the reference's nodes and quads on random faces."""
+    """The numba look-ahead gives the reference's nodes and quads on random faces,
+    made up (swaps) and raw (swaps and collapses)."""
     sf = as_size_function(case.size)
     for poly in parse_geometry(case.geometry):
         try:
@@ -217,6 +235,10 @@ def test_lookahead_kernel_matches_reference_on_random_domains(case):
         except CadquadError:
             continue
         _LOOKAHEAD_MOVES.append(_lookahead_both(*_made_up_without_lookahead(loops, sf)))
+        P, Q, _ = split_loops(loops, sf)  # the raw split: collapses too
+        fixed = np.zeros(len(P), dtype=bool)
+        fixed[: sum(len(lp) for lp in loops)] = True
+        _lookahead_both(P, Q, fixed)
 
 
 def test_lookahead_kernel_moved_on_most_random_domains():
