@@ -10,10 +10,12 @@ So a face with a variable size samples its field *once*, on a lattice over
 the face's bounding box, in one vectorised call, and the lines interpolate
 it bilinearly. The lattice spacing is half the smallest size found on the
 boundary and on a coarse look over the box, so a field varying on the scale
-of the elements is resolved; it is capped at ``MAX_LATTICE`` points (faces
-whose size spans a huge range then interpolate more coarsely where the size
-is smallest; ``n*`` only sets the node *count* and spacing along one line,
-and the smoother still evaluates the true field at every node). A field
+of the elements is resolved. It is capped at 16 times the square of the
+number of boundary nodes (not many more points than the lines would have
+sampled) and at ``MAX_LATTICE`` points: faces whose size spans a huge range
+then interpolate more coarsely where the size is smallest; ``n*`` only sets
+the node *count* and spacing along one line, and the smoother still
+evaluates the true field at every node. A field
 that cannot be sampled over the whole box (it is undefined outside the
 face, or not positive there) keeps the exact evaluation along each line.
 
@@ -64,7 +66,12 @@ class SizeLattice:
         if coarse is None:
             return None
         h_lo = min(float(h_boundary.min()), float(coarse.min()))
-        d = max(0.5 * h_lo, float(np.sqrt(span[0] * span[1] / MAX_LATTICE)))
+        # not many more points than the lines would have sampled (a face of
+        # N boundary nodes has ~N²/16 quads, each split sampling a few
+        # points), so a costly field is not paid for much more than before,
+        # in one call instead of thousands
+        budget = min(MAX_LATTICE, max(1 << 16, 16 * len(xy) ** 2))
+        d = max(0.5 * h_lo, float(np.sqrt(span[0] * span[1] / budget)))
         d = max(d, float(span.max()) / 4096.0)
         nx = int(np.ceil(span[0] / d)) + 3
         ny = int(np.ceil(span[1] / d)) + 3
