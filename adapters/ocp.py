@@ -285,6 +285,7 @@ class _Edge:
     params: np.ndarray | None = None  # final node parameters (n + 1)
     points: np.ndarray | None = None  # final node points (n + 1, 3)
     nodes: np.ndarray | None = None  # global node ids (n + 1)
+    samples: np.ndarray | None = None  # model-space points at s (K, 3)
 
     @property
     def closed(self) -> bool:
@@ -521,7 +522,7 @@ def _sample_edge(edge: _Edge, sf: SizeFunction):
     want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / h.min()) + 1))
     if want > _SAMPLE_FIRST:
         s, u, pts, h = at(want)
-    edge.s, edge.u, edge.h = s, u, h
+    edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
     edge.nstar = float(inverse_size_integral(s, h)[-1])
     return curve, kind, scale
 
@@ -745,6 +746,255 @@ def _face_error(fid, exc) -> CadquadError:
 
 
 # --------------------------------------------------------------------------------------
+# short edges, slivers and the local repair (issues 13 and 17)
+# --------------------------------------------------------------------------------------
+#: rounds of local repair (size halved around the trouble) before a face is reported
+_REPAIR_ROUNDS = 5
+#: a CAD edge shorter than this times the size caps the size around it at its length
+_SHORT = 0.25
+#: ... but never below this fraction of the size: a tiny CAD edge (a modelling
+#: artefact far below h) is one segment beside segments of h / 32, not a cascade
+_SHORT_FLOOR = 1.0 / 32.0
+#: a planar face whose area is below this times h^2 is a sliver (reported)
+_SLIVER = 1e-3
+#: toggle cost added to the edges a repair round did not touch (keeps parity local)
+_FIXED_COST = 1e3
+
+
+def _compiled(fopt):
+    """``fopt`` with the compiled kernels unless the caller chose (same quads, faster)."""
+    from dataclasses import replace
+
+    from cadquad._face import FaceOptions
+
+    fopt = fopt or FaceOptions()
+    return fopt if fopt.compiled is not None else replace(fopt, compiled=True)
+
+
+def _uses_any(face: _Face, eids) -> bool:
+    return any(e in eids for w in face.wires for e, _ in w)
+
+
+def _crossings(loops_uv) -> np.ndarray:
+    """Where discretized loops cross or touch themselves or each other, (K, 2)."""
+    import re
+
+    import shapely
+
+    rings = [shapely.LineString(np.vstack([uv, uv[:1]])) for uv in loops_uv]
+    found = []
+    # noding the rings adds a vertex at every crossing that is no input node
+    nodes = shapely.get_coordinates(shapely.union_all(rings))
+    known = {tuple(p) for p in np.concatenate(loops_uv).tolist()}
+    found += [p for p in nodes.tolist() if tuple(p) not in known]
+    # touching at a node: GEOS names the place
+    polys = [shapely.Polygon(uv) for uv in loops_uv]
+    polys.append(shapely.Polygon(loops_uv[0], holes=loops_uv[1:]))
+    for p in polys:
+        m = re.search(r"\[([-+0-9.eE]+) ([-+0-9.eE]+)", shapely.is_valid_reason(p))
+        if m:
+            found.append([float(m.group(1)), float(m.group(2))])
+    return np.array(found, dtype=np.float64).reshape(-1, 2)
+
+
+def _valid_cad_face(face) -> bool:
+    from OCP.BRepCheck import BRepCheck_Analyzer
+
+    return bool(BRepCheck_Analyzer(face).IsValid())
+
+
+def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
+    """Model-space points to refine around after ``exc`` on ``face`` (K, 3), or None.
+
+    None: refining cannot help (a CAD face whose own wire crosses itself).
+    """
+    to3d = _PlaneMap(face.origin, face.x_axis, face.y_axis)
+    where = getattr(exc, "where", None)
+    if where is not None and len(where):
+        return to3d(np.asarray(where, dtype=np.float64)[:, :2])
+    ids = np.concatenate([model.edges[e].nodes for w in face.wires for e, _ in w])
+    if "self-intersecting" in str(exc):
+        if not _valid_cad_face(face.shape):
+            return None  # the CAD face itself crosses itself: no size can help
+        spots = _crossings([uv for *_, uv in _orient_loops(face, _face_loops(model, face), points)])
+        if len(spots):
+            return to3d(spots)
+    return points[ids]  # nothing more precise: the whole boundary of the face
+
+
+def _thin_spots(pts: np.ndarray, vals: np.ndarray):
+    """One point per cell of half its cap (trouble spots come by the hundred)."""
+    key = np.column_stack(
+        [np.floor(pts / (0.5 * vals[:, None])), np.floor(2 * np.log2(vals))[:, None]]
+    )
+    _, first = np.unique(key, axis=0, return_index=True)
+    first = np.sort(first)
+    return pts[first], vals[first]
+
+
+class _Discretization:
+    """The CAD edges' nodes, placed once for all faces and re-placed by the repair.
+
+    Why one object: a face cannot change its boundary on its own (its edges
+    are shared), so every size reduction goes through the model-space size
+    field here, and every edge it reaches is re-sampled, re-counted (with the
+    global parity restricted, as far as possible, to the re-sampled edges) and
+    re-placed for every face that uses it. Old interior node ids of a
+    re-placed edge are left unused (``orphans``) and compacted away at the end.
+    """
+
+    def __init__(self, model: _Model, eids, curves, mins, sf: SizeFunction, user_size):
+        self.model, self.eids, self.curves, self.mins = model, list(eids), curves, mins
+        self.sf, self.user_size = sf, user_size
+        self.col = {e: k for k, e in enumerate(self.eids)}
+        edges = [model.edges[e] for e in self.eids]
+        self.h_max = (
+            sf.constant if sf.constant is not None else 2.0 * max(float(e.h.max()) for e in edges)
+        )
+        self.lo = np.array([e.samples.min(0) for e in edges]).reshape(-1, 3)
+        self.hi = np.array([e.samples.max(0) for e in edges]).reshape(-1, 3)
+        self.cap_pts, self.cap_vals = np.zeros((0, 3)), np.zeros(0)
+        self.field = None  # the ModelCaps once there is a cap
+        self.vids = sorted({v for e in edges for v in (e.v_first, e.v_last)})
+        self.vertex_nodes = {v: k for k, v in enumerate(self.vids)}
+        self.points = [np.array([model.vertex_point(v) for v in self.vids]).reshape(-1, 3)]
+        self.next_id = len(self.vids)
+        self.n = None
+        self.orphans = 0
+        self.repaired: set[int] = set()
+        self._array = None
+
+    # -- the size field --------------------------------------------------------
+    def add_caps(self, pts, vals) -> list[int]:
+        """Cap the size at ``pts``; re-sample and return the edges it reached."""
+        from cadquad._modelcaps import ModelCaps
+
+        pts, vals = _thin_spots(np.asarray(pts).reshape(-1, 3), np.asarray(vals))
+        new = ModelCaps(self.user_size, pts, vals, self.h_max)
+        self.cap_pts = np.concatenate([self.cap_pts, pts])
+        self.cap_vals = np.concatenate([self.cap_vals, vals])
+        self.field = ModelCaps(self.user_size, self.cap_pts, self.cap_vals, self.h_max)
+        self.sf = SizeFunction(self.field)
+        reached = []
+        for k, eid in enumerate(self.eids):
+            if not len(new.near(self.lo[k], self.hi[k]).caps):
+                continue
+            edge = self.model.edges[eid]
+            if (_model_sizes(self.sf, edge.samples) < edge.h * (1 - 1e-9)).any():
+                self.curves[eid] = _sample_edge(edge, self.sf)
+                self.lo[k], self.hi[k] = edge.samples.min(0), edge.samples.max(0)
+                reached.append(eid)
+        return reached
+
+    def face_size(self, loops):
+        """The size a face is meshed with: the user's, or the caps that reach it."""
+        if self.field is None:
+            return self.user_size
+        pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
+        near = self.field.near(pts.min(0), pts.max(0))
+        return near if len(near.caps) else self.user_size
+
+    def cap_short_edges(self):
+        """Cap the size around CAD edges far shorter than it, and report slivers.
+
+        A CAD edge of length ``L`` much below ``h`` gets one segment, and its
+        faces a segment ``L`` beside segments ``h``: splitting lines from there
+        make needle elements, which is where most planar faces failed. The
+        size is capped at ``max(L, h / 32)`` at its points and graded away at
+        the thin-feature rate, so the edges around it (on every face that
+        shares them) are graded down towards it. A sliver face (area below
+        ``1e-3 h^2``) is meshed with what its edges give it (no cap from its
+        width, which would grade its neighbours down to nothing) and reported.
+        """
+        pts, vals = [], []
+        for eid in self.eids:
+            edge = self.model.edges[eid]
+            h = float(edge.h.min())
+            if edge.length < _SHORT * h:
+                take = edge.samples[[0, len(edge.samples) // 2, -1]]
+                pts.append(take)
+                vals.append(np.full(3, max(edge.length, _SHORT_FLOOR * h)))
+        slivers = []
+        for fid, face in self.model.faces.items():
+            h = min(float(self.model.edges[e].h.min()) for w in face.wires for e, _ in w)
+            if abs(face.area) < _SLIVER * h * h and _valid_cad_face(face.shape):
+                slivers.append(f"face {fid} (area {face.area:.3g}, {face.area / h**2:.2g} h^2)")
+        if slivers:
+            warnings.warn(
+                "sliver face(s) far below the element size, meshed with the fewest quads "
+                "their edges allow: " + ", ".join(slivers),
+                stacklevel=3,
+            )
+        if pts:
+            self.add_caps(np.concatenate(pts), np.concatenate(vals))
+
+    # -- counts and nodes ------------------------------------------------------
+    def _uses(self):
+        faces = self.model.faces
+        frow = {f: k for k, f in enumerate(faces)}
+        use_face = [frow[f.fid] for f in faces.values() for w in f.wires for _ in w]
+        use_edge = [self.col[e] for f in faces.values() for w in f.wires for e, _ in w]
+        return len(frow), use_face, use_edge
+
+    def counts(self, free=None) -> np.ndarray:
+        """Segment counts with even faces; after a repair only ``free`` edges change if they can."""
+        from cadquad._parity import face_totals, toggle_costs, toggle_edges
+
+        nstar = np.array([self.model.edges[e].nstar for e in self.eids])
+        minimum = np.array([self.mins[e] for e in self.eids])
+        n_faces, use_face, use_edge = self._uses()
+        if free is None:
+            n = segment_counts(nstar, minimum)
+            return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
+        loose = np.zeros(len(self.eids), dtype=bool)
+        loose[[self.col[e] for e in free]] = True
+        n = self.n.copy()
+        n[loose] = segment_counts(nstar[loose], minimum[loose])
+        odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
+        if odd.any():
+            cost, step = toggle_costs(n, nstar, minimum)
+            cost = cost + np.where(loose, 0.0, _FIXED_COST)
+            toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
+            n = n + np.where(toggles, step, 0)
+        return n
+
+    def place(self, n, eids):
+        self.n = np.asarray(n, dtype=np.int64)
+        for eid in eids:
+            edge = self.model.edges[eid]
+            if edge.nodes is not None:
+                self.orphans += len(edge.nodes) - 2
+            edge.n = int(self.n[self.col[eid]])
+            _place_edge(edge, *self.curves[eid], self.model)
+            inner = np.arange(self.next_id, self.next_id + edge.n - 1)
+            self.next_id += edge.n - 1
+            edge.nodes = np.concatenate(
+                [[self.vertex_nodes[edge.v_first]], inner, [self.vertex_nodes[edge.v_last]]]
+            ).astype(np.int64)
+            self.points.append(edge.points[1:-1])
+        self._array = None
+
+    def point_array(self) -> np.ndarray:
+        if self._array is None:
+            self._array = np.concatenate(self.points)
+        return self._array
+
+    # -- the repair --------------------------------------------------------------
+    def repair(self, spots) -> set[int]:
+        """Halve the size around ``spots`` (model space); the edges whose nodes changed."""
+        pts = np.concatenate(spots)
+        reached = self.add_caps(pts, 0.5 * _model_sizes(self.sf, pts))
+        if not reached:
+            return set()
+        old = self.n
+        n = self.counts(reached)
+        changed = set(reached) | {e for e in self.eids if n[self.col[e]] != old[self.col[e]]}
+        self.place(n, sorted(changed))
+        self.repaired |= {f for f, face in self.model.faces.items() if _uses_any(face, changed)}
+        return changed
+
+
+# --------------------------------------------------------------------------------------
 # the element-count guard
 # --------------------------------------------------------------------------------------
 def _estimate_elements(model: _Model, sf: SizeFunction) -> float:
@@ -890,52 +1140,26 @@ def mesh_shape(
         raise CADError(f"no face could be meshed: {failed}")
     eids = sorted({e for f in model.faces.values() for w in f.wires for e, _ in w})
     mins = _minimums(model, model.faces, eids)
-    nstar = np.array([model.edges[e].nstar for e in eids])
-    minimum = np.array([mins[e] for e in eids])
-    n = segment_counts(nstar, minimum)
-
-    # 3. global parity: a T-join on the face-edge graph (skipped faces' edges are free)
-    col = {e: k for k, e in enumerate(eids)}
-    frow = {f: k for k, f in enumerate(model.faces)}
-    use_face = [frow[f.fid] for f in model.faces.values() for w in f.wires for _ in w]
-    use_edge = [col[e] for f in model.faces.values() for w in f.wires for e, _ in w]
-    n = fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=len(frow))
-
-    # 4. nodes: vertices, then edge interiors, in id order
-    vids = sorted({v for e in eids for v in (model.edges[e].v_first, model.edges[e].v_last)})
-    vertex_nodes = {v: k for k, v in enumerate(vids)}
-    points = [np.array([model.vertex_point(v) for v in vids]).reshape(-1, 3)]
-    next_id = len(vids)
-    for eid in eids:
-        edge = model.edges[eid]
-        edge.n = int(n[col[eid]])
-        _place_edge(edge, *curves[eid], model)
-        inner = np.arange(next_id, next_id + edge.n - 1)
-        next_id += edge.n - 1
-        edge.nodes = np.concatenate(
-            [[vertex_nodes[edge.v_first]], inner, [vertex_nodes[edge.v_last]]]
-        ).astype(np.int64)
-        points.append(edge.points[1:-1])
-    points = np.concatenate(points)
-    n_boundary = len(points)
-
-    # 5. per face: loops in the plane frame, then the face mesher
-    prepared = {}
     user_size = _user_size(size)
-    for fid, face in list(model.faces.items()):
-        try:
-            loops = _orient_loops(face, _face_loops(model, face), points)
-            loops_uv = [uv for *_, uv in loops]
-            _validate_loops(face, loops_uv)
-        except CadquadError as exc:
-            fail(fid, exc)
-            continue
-        prepared[fid] = loops
+
+    # 3-4. counts, global parity and nodes; the size is first capped around CAD
+    # edges far shorter than it (issue 17) and around the vertices of sliver faces
+    disc = _Discretization(model, eids, curves, mins, sf, user_size)
+    disc.cap_short_edges()
+    disc.place(disc.counts(), eids)
+
+    # repair rounds mesh with the compiled kernels (bit-identical to the numpy
+    # reference, which small faces use to spare a process loading numba): a face
+    # that fails is slow to fail, and it is met again every round
+    repair_opt = _compiled(fopt)
+    in_repair = False
 
     def job(fid):
         face = model.faces[fid]
         loops_uv = [uv for *_, uv in prepared[fid]]
-        return (fid, loops_uv, user_size, face.origin, face.x_axis, face.y_axis, fopt)
+        fsize = disc.face_size(prepared[fid])
+        opt = repair_opt if in_repair else fopt
+        return (fid, loops_uv, fsize, face.origin, face.x_axis, face.y_axis, opt)
 
     def run(fids):
         jobs = [job(fid) for fid in fids]
@@ -948,22 +1172,88 @@ def mesh_shape(
             return list(executor.map(_mesh_face_job, jobs))
         return [_mesh_face_job(j) for j in jobs]
 
-    # Faces that are located copies of one kernel face (the top and bottom of an
-    # extrusion, patterned features) get congruent meshes when the size is constant:
-    # OCCT keeps one triangulation per kernel face, so attach() is then exact.
-    instance_of = _instances(model, prepared) if sf.constant is not None else {}
-    results = {r[0]: r for r in run([f for f in prepared if f not in instance_of])}
-    retry = []
-    for fid, rep_fid in instance_of.items():
-        _, rep_pts, rep_quads, rep_exc = results[rep_fid]
-        moved = None
-        if rep_exc is None:
-            moved = _transfer(model, rep_fid, fid, prepared, rep_pts, rep_quads, points)
-        if moved is None:
-            retry.append(fid)
+    # 5. per face: loops in the plane frame, then the face mesher. A face that fails
+    # (invalid quads, or a discretized boundary that crosses itself) caps the size
+    # around its trouble spots; the edges the cap reaches are re-placed for every
+    # face that uses them and only the faces whose loops changed are meshed again.
+    prepared, results, pending = {}, {}, {}
+    ever_failed: set[int] = set()
+    todo = sorted(model.faces)
+    for rnd in range(_REPAIR_ROUNDS + 1):
+        points = disc.point_array()
+        for fid in todo:
+            face = model.faces[fid]
+            prepared.pop(fid, None)
+            results.pop(fid, None)
+            pending.pop(fid, None)
+            try:
+                loops = _orient_loops(face, _face_loops(model, face), points)
+                _validate_loops(face, [uv for *_, uv in loops])
+            except CadquadError as exc:
+                pending[fid] = (exc, _trouble(model, face, exc, points))
+                continue
+            prepared[fid] = loops
+        meshable = [f for f in todo if f in prepared]
+        if rnd == 0:
+            # Faces that are located copies of one kernel face (the top and bottom of
+            # an extrusion, patterned features) get congruent meshes when the size is
+            # constant: OCCT keeps one triangulation per kernel face, so attach() is
+            # then exact.
+            inst = _instances(model, prepared) if sf.constant is not None else {}
+            results.update({r[0]: r for r in run([f for f in meshable if f not in inst])})
+            retry = []
+            for fid, rep_fid in inst.items():
+                _, rep_pts, rep_quads, rep_exc = results[rep_fid]
+                moved = None
+                if rep_exc is None:
+                    moved = _transfer(model, rep_fid, fid, prepared, rep_pts, rep_quads, points)
+                if moved is None:
+                    retry.append(fid)
+                else:
+                    results[fid] = (fid, *moved, None)
+            results.update({r[0]: r for r in run(retry)})
         else:
-            results[fid] = (fid, *moved, None)
-    results.update({r[0]: r for r in run(retry)})
+            results.update({r[0]: r for r in run(meshable)})
+        for fid in meshable:
+            exc = results[fid][3]
+            if exc is not None:
+                pending[fid] = (exc, _trouble(model, model.faces[fid], exc, points))
+                del results[fid]
+        ever_failed |= set(pending)
+        if not pending or rnd == _REPAIR_ROUNDS:
+            break
+        in_repair = True
+        log.info(
+            "round %d: repairing face(s) %s locally: %s",
+            rnd + 1,
+            sorted(pending),
+            "; ".join(str(e) for e, _ in pending.values())[:400],
+        )
+        repairable = [f for f, (_, spots) in pending.items() if spots is not None]
+        if not repairable:
+            break
+        changed = disc.repair([pending[f][1] for f in repairable])
+        todo = sorted(
+            {f for f, face in model.faces.items() if _uses_any(face, changed)} | set(repairable)
+        )
+    mended = sorted(f for f in ever_failed if f in results)
+    if mended:
+        log.warning(
+            "face(s) %s meshed after %d round(s) of local size reduction (faces re-meshed "
+            "because a shared edge changed: %s)",
+            mended,
+            rnd,
+            sorted(f for f in disc.repaired if f in results and f not in ever_failed),
+        )
+    for fid, (exc, spots) in sorted(pending.items()):
+        prepared.pop(fid, None)
+        if spots is not None and rnd:
+            exc = type(exc)(f"{exc} (after {rnd} round(s) of local size reduction)")
+        fail(fid, exc)
+    points = disc.point_array()
+    next_id = len(points)
+    n_boundary = len(points)
+    vertex_nodes, vids = disc.vertex_nodes, disc.vids
     results = [results[fid] for fid in sorted(results)]
 
     # 6. assemble, in face id order (so serial and parallel runs agree bit for bit)
@@ -1008,8 +1298,9 @@ def mesh_shape(
     quads = np.concatenate(all_quads)
     edge_nodes = {e: model.edges[e].nodes for e in eids}
     vertex_nodes = {v: vertex_nodes[v] for v in vids}
-    if failed:
-        # faces that failed after their edges were placed leave nodes no quad uses
+    if failed or disc.orphans:
+        # faces that failed after their edges were placed, and edges re-placed by
+        # the repair, leave nodes no quad uses
         points, quads, boundary, faces_out, edge_nodes, vertex_nodes = _compacted(
             points, quads, boundary, faces_out, edge_nodes, vertex_nodes
         )

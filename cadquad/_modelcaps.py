@@ -1,0 +1,84 @@
+"""Point caps on a size field in model space: the local repair of CAD faces.
+
+A CAD face shares its edges with other faces, so it cannot be refined on its
+own the way a polygon is (``_api._mesh_polygon``): a smaller size along one
+of its edges changes the boundary of every face on that edge. The repair of
+``adapters.ocp.mesh_shape`` therefore refines the *model*: it caps the size
+field around points in 3-D (a CAD edge far shorter than the size, the nodes
+of quads that stayed invalid, the place where a discretized boundary crosses
+itself), re-discretizes the edges the cap reaches, once, for every face, and
+re-meshes the faces whose boundaries changed. The cap grows away from each
+point at the rate of the thin-feature cap (:mod:`cadquad._features`), so the
+field stays graded and a cap reaches about ``2 h`` at most::
+
+    h_eff(x) = min(h(x), min_i (c_i + rate * |x - p_i|))
+
+Pure numpy (points are few: one cap per short edge or trouble spot), and
+picklable, so faces meshed in worker processes see the same field.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+__all__ = ["ModelCaps"]
+
+_RATE = 0.5  # growth per unit length, as in cadquad._features
+_CHUNK = 1 << 20  # query points x caps evaluated at once
+
+
+class ModelCaps:
+    """``base`` (a user size: number or callable on ``(K, 3)`` points) capped at points.
+
+    Parameters
+    ----------
+    base : float or callable
+        The user's size, as :class:`cadquad.SizeFunction` accepts it.
+    points : (P, 3) array_like
+        Where the caps sit, in model space.
+    caps : (P,) array_like
+        The size at each point.
+    h_max : float
+        An upper bound of ``base`` where it matters: a cap farther than
+        ``(h_max - c) / rate`` from the queried points is not evaluated.
+    """
+
+    def __init__(self, base, points, caps, h_max: float, rate: float = _RATE):
+        self.base = base
+        self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        self.caps = np.asarray(caps, dtype=np.float64).reshape(-1)
+        self.h_max = float(h_max)
+        self.rate = float(rate)
+        self.constant = None
+
+    def _base(self, xyz):
+        if isinstance(self.base, numbers.Real):
+            return np.full(len(xyz), float(self.base))
+        return np.asarray(self.base(xyz), dtype=np.float64).reshape(-1)
+
+    def near(self, lo, hi) -> ModelCaps:
+        """The caps that can reach the box ``[lo, hi]``: a smaller field to ship to a face."""
+        keep = self._reaching(np.asarray(lo), np.asarray(hi))
+        return ModelCaps(self.base, self.points[keep], self.caps[keep], self.h_max, self.rate)
+
+    def _reaching(self, lo, hi):
+        d = np.maximum(np.maximum(lo - self.points, self.points - hi), 0.0)
+        return self.rate * np.sqrt((d * d).sum(1)) < self.h_max - self.caps
+
+    def __call__(self, xyz):
+        xyz = np.asarray(xyz, dtype=np.float64).reshape(-1, 3)
+        h = self._base(xyz)
+        if not len(xyz) or not len(self.caps):
+            return h
+        keep = np.flatnonzero(self._reaching(xyz.min(0), xyz.max(0)))
+        if not len(keep):
+            return h
+        P, C = self.points[keep], self.caps[keep]
+        step = max(1, _CHUNK // len(keep))
+        for a in range(0, len(xyz), step):
+            q = xyz[a : a + step]
+            d = np.sqrt(((q[:, None, :] - P[None, :, :]) ** 2).sum(-1))
+            h[a : a + step] = np.minimum(h[a : a + step], (C + self.rate * d).min(1))
+        return h
