@@ -759,6 +759,8 @@ _SHORT_FLOOR = 1.0 / 32.0
 _SLIVER = 1e-3
 #: toggle cost added to the edges a repair round did not touch (keeps parity local)
 _FIXED_COST = 1e3
+#: trouble spots kept per face and round (each is a cap every size query evaluates)
+_MOST_SPOTS = 64
 
 
 def _compiled(fopt):
@@ -822,14 +824,23 @@ def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
     return points[ids]  # nothing more precise: the whole boundary of the face
 
 
-def _thin_spots(pts: np.ndarray, vals: np.ndarray):
-    """One point per cell of half its cap (trouble spots come by the hundred)."""
-    key = np.column_stack(
-        [np.floor(pts / (0.5 * vals[:, None])), np.floor(2 * np.log2(vals))[:, None]]
-    )
-    _, first = np.unique(key, axis=0, return_index=True)
-    first = np.sort(first)
-    return pts[first], vals[first]
+def _thin_spots(pts: np.ndarray, vals: np.ndarray, most: int = _MOST_SPOTS):
+    """One point per cell of half its cap (trouble spots come by the thousand).
+
+    The cells grow until at most ``most`` points are left: the cap then
+    keeps its value at the kept points, and about ``rate * cell`` more
+    between them, which the next round corrects where it matters.
+    """
+    cell = 0.5
+    while True:
+        key = np.column_stack(
+            [np.floor(pts / (cell * vals[:, None])), np.floor(2 * np.log2(vals))[:, None]]
+        )
+        _, first = np.unique(key, axis=0, return_index=True)
+        if len(first) <= most:
+            first = np.sort(first)
+            return pts[first], vals[first]
+        cell *= 1.5
 
 
 class _Discretization:
@@ -869,7 +880,7 @@ class _Discretization:
         """Cap the size at ``pts``; re-sample and return the edges it reached."""
         from cadquad._modelcaps import ModelCaps
 
-        pts, vals = _thin_spots(np.asarray(pts).reshape(-1, 3), np.asarray(vals))
+        pts, vals = _thin_spots(np.asarray(pts).reshape(-1, 3), np.asarray(vals), most=10**9)
         new = ModelCaps(self.user_size, pts, vals, self.h_max)
         self.cap_pts = np.concatenate([self.cap_pts, pts])
         self.cap_vals = np.concatenate([self.cap_vals, vals])
@@ -886,13 +897,13 @@ class _Discretization:
                 reached.append(eid)
         return reached
 
-    def face_size(self, loops):
+    def face_size(self, face: _Face, loops):
         """The size a face is meshed with: the user's, or the caps that reach it."""
         if self.field is None:
             return self.user_size
         pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
-        near = self.field.near(pts.min(0), pts.max(0))
-        return near if len(near.caps) else self.user_size
+        near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
+        return self.user_size if near is None else near
 
     def cap_short_edges(self):
         """Cap the size around CAD edges far shorter than it, and report slivers.
@@ -982,8 +993,9 @@ class _Discretization:
     # -- the repair --------------------------------------------------------------
     def repair(self, spots) -> set[int]:
         """Halve the size around ``spots`` (model space); the edges whose nodes changed."""
-        pts = np.concatenate(spots)
-        reached = self.add_caps(pts, 0.5 * _model_sizes(self.sf, pts))
+        spots = [_thin_spots(p, 0.5 * _model_sizes(self.sf, p)) for p in spots]
+        pts = np.concatenate([p for p, _ in spots])
+        reached = self.add_caps(pts, np.concatenate([v for _, v in spots]))
         if not reached:
             return set()
         old = self.n
@@ -1157,7 +1169,7 @@ def mesh_shape(
     def job(fid):
         face = model.faces[fid]
         loops_uv = [uv for *_, uv in prepared[fid]]
-        fsize = disc.face_size(prepared[fid])
+        fsize = disc.face_size(face, prepared[fid])
         opt = repair_opt if in_repair else fopt
         return (fid, loops_uv, fsize, face.origin, face.x_axis, face.y_axis, opt)
 
@@ -1227,7 +1239,9 @@ def mesh_shape(
             "round %d: repairing face(s) %s locally: %s",
             rnd + 1,
             sorted(pending),
-            "; ".join(str(e) for e, _ in pending.values())[:400],
+            "; ".join(
+                f"{e} ({0 if w is None else len(w)} trouble points)" for e, w in pending.values()
+            )[:600],
         )
         repairable = [f for f, (_, spots) in pending.items() if spots is not None]
         if not repairable:

@@ -13,8 +13,15 @@ field stays graded and a cap reaches about ``2 h`` at most::
 
     h_eff(x) = min(h(x), min_i (c_i + rate * |x - p_i|))
 
-Pure numpy (points are few: one cap per short edge or trouble spot), and
-picklable, so faces meshed in worker processes see the same field.
+Edges are evaluated against the caps in 3-D (few points per call). A face
+is meshed against :meth:`ModelCaps.on_plane`: the caps that reach it,
+projected on its plane and pooled on the levels of
+:func:`cadquad._features.point_caps` (one R-tree query per level instead of
+a distance to every cap: trouble spots come by the thousand). A cap at
+height ``z`` above the plane becomes the in-plane cap ``c + rate * z``,
+never below the 3-D one (``d + z >= sqrt(d^2 + z^2)``), equal to it on the
+plane. Everything is picklable, so faces meshed in worker processes see the
+same field.
 """
 
 from __future__ import annotations
@@ -23,7 +30,9 @@ import numbers
 
 import numpy as np
 
-__all__ = ["ModelCaps"]
+from ._features import ThinFeatureCap, point_caps
+
+__all__ = ["ModelCaps", "PlaneCaps"]
 
 _RATE = 0.5  # growth per unit length, as in cadquad._features
 _CHUNK = 1 << 20  # query points x caps evaluated at once
@@ -63,6 +72,19 @@ class ModelCaps:
         keep = self._reaching(np.asarray(lo), np.asarray(hi))
         return ModelCaps(self.base, self.points[keep], self.caps[keep], self.h_max, self.rate)
 
+    def on_plane(self, origin, x_axis, y_axis, lo, hi) -> PlaneCaps | None:
+        """The caps reaching the box ``[lo, hi]`` of a planar face, in its plane (or None)."""
+        keep = self._reaching(np.asarray(lo), np.asarray(hi))
+        if not keep.any():
+            return None
+        origin, x_axis, y_axis = (np.asarray(a, dtype=np.float64) for a in (origin, x_axis, y_axis))
+        d = self.points[keep] - origin
+        uv = np.column_stack([d @ x_axis, d @ y_axis])
+        c = self.caps[keep] + self.rate * np.abs(d @ np.cross(x_axis, y_axis))
+        levels = point_caps(uv, c, self.h_max)
+        base = _OnPlane(self.base, origin, x_axis, y_axis)
+        return PlaneCaps(ThinFeatureCap(base, levels, self.rate), origin, x_axis, y_axis)
+
     def _reaching(self, lo, hi):
         d = np.maximum(np.maximum(lo - self.points, self.points - hi), 0.0)
         return self.rate * np.sqrt((d * d).sum(1)) < self.h_max - self.caps
@@ -76,9 +98,38 @@ class ModelCaps:
         if not len(keep):
             return h
         P, C = self.points[keep], self.caps[keep]
+        centre = P.mean(0)  # distances by one product (BLAS), about a nearby centre
+        P = P - centre
+        p2 = (P * P).sum(1)
         step = max(1, _CHUNK // len(keep))
         for a in range(0, len(xyz), step):
-            q = xyz[a : a + step]
-            d = np.sqrt(((q[:, None, :] - P[None, :, :]) ** 2).sum(-1))
+            q = xyz[a : a + step] - centre
+            d2 = (q * q).sum(1)[:, None] + p2[None, :] - 2.0 * (q @ P.T)
+            d = np.sqrt(np.maximum(d2, 0.0))
             h[a : a + step] = np.minimum(h[a : a + step], (C + self.rate * d).min(1))
         return h
+
+
+class _OnPlane:
+    """The user's size at plane points of a face (what ThinFeatureCap caps)."""
+
+    def __init__(self, base, origin, x_axis, y_axis):
+        self.base, self.origin, self.x_axis, self.y_axis = base, origin, x_axis, y_axis
+
+    def __call__(self, uv):
+        if isinstance(self.base, numbers.Real):
+            return np.full(len(uv), float(self.base))
+        xyz = self.origin + uv[:, :1] * self.x_axis + uv[:, 1:2] * self.y_axis
+        return np.asarray(self.base(xyz), dtype=np.float64).reshape(-1)
+
+
+class PlaneCaps:
+    """Caps pooled in a face's plane; called, like a user size, with model points."""
+
+    def __init__(self, capped: ThinFeatureCap, origin, x_axis, y_axis):
+        self.capped, self.origin, self.x_axis, self.y_axis = capped, origin, x_axis, y_axis
+        self.constant = None
+
+    def __call__(self, xyz):
+        d = np.asarray(xyz, dtype=np.float64).reshape(-1, 3) - self.origin
+        return self.capped(np.column_stack([d @ self.x_axis, d @ self.y_axis]))
