@@ -1065,7 +1065,13 @@ def mesh_shape(
     errors : {"raise", "skip"}
         On a face that cannot be meshed: raise (naming the face), or list it
         in ``mesh.failed_faces`` with the reason and mesh the others (which
-        stay conforming: edges are fixed before faces are meshed).
+        stay conforming: edges are fixed before faces are meshed). A face
+        is reported only after the local repair: a CAD face cannot refine
+        itself (its edges belong to its neighbours too), so the size is
+        halved in model space around the invalid quads or the crossing of
+        its discretized boundary, the edges that reaches are re-placed for
+        every face on them, and the faces whose loops changed are meshed
+        again (up to ``_REPAIR_ROUNDS`` rounds; see ``_Discretization``).
     executor : concurrent.futures.Executor, optional
         Meshes the faces in parallel once their boundaries are fixed; the
         result is identical to the serial one. A process pool needs a
