@@ -751,7 +751,9 @@ def _face_error(fid, exc) -> CadquadError:
 #: rounds of local repair (size halved around the trouble) before a face is reported
 _REPAIR_ROUNDS = 5
 #: a CAD edge shorter than this times the size caps the size around it at its length
-_SHORT = 0.25
+#: (faces with an edge under 0.1 h failed 20x as often as those above 0.2 h; capping
+#: up to 0.25 h also graded faces that never failed, at up to 2.5x the time)
+_SHORT = 0.1
 #: ... but never below this fraction of the size: a tiny CAD edge (a modelling
 #: artefact far below h) is one segment beside segments of h / 32, not a cascade
 _SHORT_FLOOR = 1.0 / 32.0

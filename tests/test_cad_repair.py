@@ -222,3 +222,13 @@ def test_failing_face_is_repaired_locally_across_shared_edges(monkeypatch, caplo
     for f in untouched:
         assert np.allclose(after.faces[f].uv, before.faces[f].uv)
         assert np.array_equal(after.faces[f].quads, before.faces[f].quads)
+
+
+def test_repair_in_worker_processes_equals_serial():
+    # the capped sizes travel to worker processes (pickled) and give the same mesh
+    part = _plate_with_spike()
+    serial = _mesh(part, 1.5)
+    parallel = _mesh(part, 1.5, workers=2)
+    assert not serial.failed_faces and not parallel.failed_faces
+    assert np.array_equal(serial.points, parallel.points)
+    assert np.array_equal(serial.quads, parallel.quads)
