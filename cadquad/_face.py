@@ -18,7 +18,7 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
-from ._mapped import try_mapped, try_submapped
+from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
@@ -79,8 +79,9 @@ class FaceOptions:
         segment counts) by transfinite interpolation, and other rectilinear
         faces without holes (corners near multiples of 90°, segment counts
         that close in index space) by submapping, when that mesh is valid
-        and as good as the corners allow (``_mapped``, beyond the paper: a
-        perfectly regular grid, at a fraction of the cost).
+        and as good as the corners allow, and no edge is more than twice the
+        size asked there (``_mapped``, beyond the paper: a perfectly regular
+        grid, at a fraction of the cost).
     """
 
     split: SplitOptions = field(default_factory=SplitOptions)
@@ -168,7 +169,8 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         if done is not None:
             P, quads = done
             h = np.full(len(P), size.constant) if size.constant is not None else size(P)
-            return P, quads, h
+            if follows_size(P, quads, h):
+                return P, quads, h
     compiled = opt.compiled
     if compiled is None:
         from ._kernels import auto_kernels

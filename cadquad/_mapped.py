@@ -278,3 +278,22 @@ def try_submapped(X: np.ndarray):
     if corner_jacobians(P, quads).min() < bound:
         return None
     return P, quads
+
+
+#: a structured mesh is kept only if no edge is longer than this times the size asked there
+MAX_STRETCH = 2.0
+
+
+def follows_size(P: np.ndarray, quads: np.ndarray, h: np.ndarray) -> bool:
+    """Whether no edge of a structured mesh is much longer than the size asked at it.
+
+    A mapped or submapped grid takes its spacing from the boundary; a size
+    field that asks for finer elements *inside* the face (a refinement at a
+    point, a gradient across it) is not seen, and then the general pipeline,
+    which grades the interior, is the right tool. Edges shorter than asked
+    are accepted: they come from a boundary that is already finer (a short
+    CAD edge, a thin strip), which the general pipeline keeps too.
+    """
+    a, b = quads.ravel(), np.roll(quads, -1, axis=1).ravel()
+    L = np.hypot(*(P[b] - P[a]).T)
+    return bool((L <= MAX_STRETCH * 0.5 * (h[a] + h[b])).all())

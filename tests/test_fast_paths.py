@@ -258,3 +258,17 @@ def test_a_strip_finer_than_h_on_one_side_terminates(compiled):
     P, Q, _ = mesh_face_loops([X], as_size_function(0.5), options=opt)
     assert 0 < len(Q) < 200
     assert corner_jacobians(P, Q).min() > 0
+
+
+def test_a_field_finer_inside_than_on_the_boundary_is_not_mapped():
+    # the sides of a square are coarse, the size asks for fine quads at its centre:
+    # a mapped grid would ignore that, so the general pipeline grades the interior
+    def size(p):
+        return 0.03 + 0.4 * np.hypot(p[:, 0] - 0.5, p[:, 1] - 0.5)
+
+    m = cadquad.mesh(box(0, 0, 1, 1), size=size)
+    P, Q = m.points, m.quads
+    mid = 0.5 * (P[Q[:, 0]] + P[Q[:, 2]])
+    centre = np.hypot(mid[:, 0] - 0.5, mid[:, 1] - 0.5) < 0.1
+    edge = np.hypot(*(P[Q[:, 1]] - P[Q[:, 0]])[:, :2].T)
+    assert edge[centre].mean() < 0.5 * edge[~centre].mean()
