@@ -45,7 +45,15 @@ _WORK = 0  # boundary nodes meshed by this process with compiled=None
 #: boundary nodes after which loading the kernels pays for itself
 _LOAD_AFTER = 200
 #: the kernels whose cache index tells whether the cache is warm
-_PUBLIC = ("best_split", "six_choice", "sweep_color", "min_corner_det", "glide", "lookahead")
+_PUBLIC = (
+    "split_run",
+    "best_split",
+    "six_choice",
+    "smooth_iterations",
+    "swap_pass",
+    "lookahead",
+    "glide",
+)
 
 
 def _disabled() -> bool:
@@ -111,8 +119,37 @@ def cache_is_warm() -> bool:
         return True
 
 
+def _lock_path() -> str:
+    """One lock per kernel source (and user): a warm-up in progress for this installation."""
+    import hashlib
+    import tempfile
+
+    from . import _kernels_nb
+
+    src = os.path.abspath(_kernels_nb.__file__)
+    tag = hashlib.sha1(f"{src}:{os.path.getmtime(src)}".encode()).hexdigest()[:12]
+    return os.path.join(tempfile.gettempdir(), f"cadquad-warmup-{tag}.lock")
+
+
+def _warmup_running(lock: str) -> bool:
+    """Whether the lock names a live process (another run of cadquad is compiling)."""
+    try:
+        with open(lock) as f:
+            pid = int(f.read().strip() or 0)
+        if pid <= 0:
+            return False
+        os.kill(pid, 0)
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 def _start_warmup() -> None:
     global _WARMUP
+    lock = _lock_path()
+    if _warmup_running(lock):
+        _WARMUP = _Elsewhere(lock)  # another process compiles: wait for it, do not compile twice
+        return
     env = dict(os.environ, CADQUAD_WARMUP="1")
     try:
         _WARMUP = subprocess.Popen(
@@ -126,11 +163,26 @@ def _start_warmup() -> None:
     except OSError as exc:  # no way to spawn: compile here, as plain numba would
         log.warning("cadquad: compiling its numba kernels (once, 30-60 s): %s", exc)
         return
+    try:
+        with open(lock, "w") as f:
+            f.write(str(_WARMUP.pid))
+    except (OSError, AttributeError):
+        pass  # no lock: at worst a concurrent run compiles too
     log.warning(
         "cadquad: compiling its numba kernels once for this installation, in a background "
         "process (about 30-60 s of CPU); meshing goes on with the numpy reference meanwhile "
         "(same mesh, slower on large faces)"
     )
+
+
+class _Elsewhere:
+    """A warm-up started by another process, seen through its lock (``poll`` like Popen)."""
+
+    def __init__(self, lock):
+        self.lock = lock
+
+    def poll(self):
+        return None if _warmup_running(self.lock) else 0
 
 
 def auto_kernels(work: int):

@@ -5,10 +5,16 @@ cache is cold. It meshes a few small domains with ``compiled=True`` through
 the real pipeline, so every kernel is compiled with the argument types the
 pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
-face with a sharp tip.
+face with a sharp tip, and a star (ring closures: the kernels the reference
+calls directly). While it runs, a lock file in the temporary directory holds
+its pid, so a second run of cadquad waits for it instead of compiling again.
 """
 
 from __future__ import annotations
+
+import os
+
+import numpy as np
 
 
 def warm_up() -> None:
@@ -20,7 +26,24 @@ def warm_up() -> None:
     graded = box(0, 0, 1, 0.4).difference(Point(0.7, 0.2).buffer(0.08))
     mesh(graded, size=lambda p: 0.02 + 0.15 * p[:, 1], compiled=True)
     mesh(Polygon([(0, 0), (1, 0), (1, 0.6), (0.5, 0.08), (0, 0.6)]), size=0.05, compiled=True)
+    # a star: ring closures, which the splitting kernel leaves to the reference,
+    # whose line search then calls best_split and six_choice directly
+    t = np.linspace(0, 2 * np.pi, 15)[:-1]
+    r = np.where(np.arange(14) % 2, 0.35, 1.0)
+    mesh(Polygon(np.column_stack([r * np.cos(t), r * np.sin(t)])), size=0.08, compiled=True)
+
+
+def main() -> None:
+    try:
+        warm_up()
+    finally:
+        from ._kernels import _lock_path
+
+        try:
+            os.remove(_lock_path())
+        except OSError:
+            pass
 
 
 if __name__ == "__main__":
-    warm_up()
+    main()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 
 import numpy as np
 import pytest
@@ -197,12 +198,13 @@ def test_callable_size_meshes_like_the_same_constant():
 class _FakeProcess:
     def __init__(self):
         self.done = False
+        self.pid = os.getpid()
 
     def poll(self):
         return 0 if self.done else None
 
 
-def test_cold_cache_compiles_in_the_background(monkeypatch, caplog):
+def test_cold_cache_compiles_in_the_background(monkeypatch, caplog, tmp_path):
     pytest.importorskip("numba")
     monkeypatch.setattr(kernels_mod, "_KERNELS", None)
     monkeypatch.setattr(kernels_mod, "_TRIED", False)
@@ -211,6 +213,8 @@ def test_cold_cache_compiles_in_the_background(monkeypatch, caplog):
     monkeypatch.delenv("CADQUAD_NO_NUMBA", raising=False)
     monkeypatch.delenv("CADQUAD_WARMUP", raising=False)
     monkeypatch.setattr(kernels_mod, "cache_is_warm", lambda: False)
+    lock = tmp_path / "warmup.lock"
+    monkeypatch.setattr(kernels_mod, "_lock_path", lambda: str(lock))
     started = []
 
     def fake_popen(cmd, **kw):
@@ -225,6 +229,11 @@ def test_cold_cache_compiles_in_the_background(monkeypatch, caplog):
         assert kernels_mod.auto_kernels(500) is None  # still compiling
     assert len(started) == 1 and started[0][-1] == "cadquad._warmup"
     assert sum("background" in r.getMessage() for r in caplog.records) == 1
+    assert lock.read_text() == str(os.getpid())  # a second run would wait for this one
+    monkeypatch.setattr(kernels_mod, "_WARMUP", None)
+    kernels_mod._start_warmup()  # ... as this one does: no second compile
+    assert len(started) == 1 and kernels_mod._WARMUP.poll() is None
+    monkeypatch.setattr(kernels_mod, "_WARMUP", proc)
     proc.done = True
     assert kernels_mod.auto_kernels(10) is not None  # done: the cached kernels load
 
