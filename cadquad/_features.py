@@ -49,6 +49,9 @@ class ThinFeatureCap:
         )
         self.rate = rate
         self.constant = None
+        # a distance query per point: sampled on a lattice no more often than the
+        # splitting lines would sample it (see _linesize.SizeLattice.build)
+        self.lattice_per_quad = 16
 
     def __call__(self, xy):
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)

@@ -11,8 +11,9 @@ the face's bounding box, in one vectorised call, and the lines interpolate
 it bilinearly. The lattice spacing is half the smallest size found on the
 boundary and on a coarse look over the box, so a field varying on the scale
 of the elements is resolved. It is capped at 16 times the square of the
-number of boundary nodes (not many more points than the lines would have
-sampled) and at ``MAX_LATTICE`` points: faces whose size spans a huge range
+number of boundary nodes, at 1024 points per expected quad (16 for a field
+that is costly per point, such as the thin-feature cap: about what the lines
+would have sampled) and at ``MAX_LATTICE`` points: faces whose size spans a huge range
 then interpolate more coarsely where the size is smallest; ``n*`` only sets
 the node *count* and spacing along one line, and the smoother still
 evaluates the true field at every node. A field
@@ -56,8 +57,11 @@ class SizeLattice:
     inv_d: float
 
     @classmethod
-    def build(cls, size, xy: np.ndarray, h_boundary: np.ndarray) -> SizeLattice | None:
-        """The lattice of ``size`` over the box of ``xy``, or ``None`` if it cannot be sampled."""
+    def build(cls, size, xy: np.ndarray, h_boundary: np.ndarray, area: float) -> SizeLattice | None:
+        """The lattice of ``size`` over the box of ``xy``, or ``None`` if it cannot be sampled.
+
+        ``area`` is the face's (net) area, for the expected number of quads.
+        """
         lo, hi = xy.min(0), xy.max(0)
         span = np.maximum(hi - lo, 1e-300)
         t = np.linspace(0.0, 1.0, 33)
@@ -70,7 +74,13 @@ class SizeLattice:
         # N boundary nodes has ~N²/16 quads, each split sampling a few
         # points), so a costly field is not paid for much more than before,
         # in one call instead of thousands
-        budget = min(MAX_LATTICE, max(1 << 16, 16 * len(xy) ** 2))
+        # (and 1024 per expected quad, or what the field says it can afford: the
+        # lines sample a few points per split, one split per quad, so a field
+        # costly per point, like the thin-feature cap, asks for 16 and is not
+        # paid for more than before)
+        quads = max(area, 0.0) / float(np.mean(h_boundary)) ** 2
+        per_quad = getattr(size, "lattice_per_quad", 1024)
+        budget = min(MAX_LATTICE, 16 * len(xy) ** 2, max(1 << 12, int(per_quad * quads)))
         d = max(0.5 * h_lo, float(np.sqrt(span[0] * span[1] / budget)))
         d = max(d, float(span.max()) / 4096.0)
         nx = int(np.ceil(span[0] / d)) + 3

@@ -61,6 +61,7 @@ class ModelCaps:
         self.h_max = float(h_max)
         self.rate = float(rate)
         self.constant = None
+        self.lattice_per_quad = 16  # distance queries per point, as ThinFeatureCap
 
     def _base(self, xyz):
         if isinstance(self.base, numbers.Real):
@@ -129,6 +130,7 @@ class PlaneCaps:
     def __init__(self, capped: ThinFeatureCap, origin, x_axis, y_axis):
         self.capped, self.origin, self.x_axis, self.y_axis = capped, origin, x_axis, y_axis
         self.constant = None
+        self.lattice_per_quad = 16  # distance queries per point, as ThinFeatureCap
 
     def __call__(self, xyz):
         d = np.asarray(xyz, dtype=np.float64).reshape(-1, 3) - self.origin

@@ -29,6 +29,7 @@ import numpy as np
 
 from ._boundary import place_by_size
 from ._errors import MeshingError
+from ._geom2d import signed_area
 from ._linesize import SizeLattice, line_nodes
 from ._objective import (
     CLOSURE_WEIGHTS_1,
@@ -710,7 +711,11 @@ def split_loops(
         kernels = require_kernels() if compiled else get_kernels()
     else:
         kernels = None
-    lattice = None if size.constant is not None else SizeLattice.build(size, xy, nodes.h[: len(xy)])
+    if size.constant is None:
+        area = sum(signed_area(lp) for lp in loops_xy)
+        lattice = SizeLattice.build(size, xy, nodes.h[: len(xy)], area)
+    else:
+        lattice = None
     sp = _Splitter(nodes, size, options, kernels, lattice)
     single = sp.merge_holes(loops)
     sp.run(single)

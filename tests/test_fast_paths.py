@@ -150,7 +150,7 @@ def test_line_nodes_kernel_matches_reference(seed):
     rng = np.random.default_rng(seed)
     sf = as_size_function(lambda p: 0.02 + 0.1 * p[:, 0] ** 2 + 0.05 * p[:, 1])
     xy = rng.random((40, 2))
-    lat = SizeLattice.build(sf, xy, sf(xy))
+    lat = SizeLattice.build(sf, xy, sf(xy), 1.0)
     for _ in range(20):
         p, q = rng.random(2), rng.random(2)
         hp, hq = sf(np.array([p, q]))
@@ -164,7 +164,7 @@ def test_line_nodes_kernel_matches_reference(seed):
 def test_lattice_is_exact_for_a_linear_size_and_nodes_follow_it():
     sf = as_size_function(lambda p: 0.05 + 0.2 * p[:, 0])
     xy = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
-    lat = SizeLattice.build(sf, xy, sf(xy))
+    lat = SizeLattice.build(sf, xy, sf(xy), 1.0)
     pts = np.random.default_rng(1).random((100, 2))
     np.testing.assert_allclose(lat.at(pts), sf(pts), rtol=1e-12)
     p, q = np.array([0.0, 0.5]), np.array([1.0, 0.5])
@@ -182,7 +182,7 @@ def test_a_field_undefined_outside_the_face_keeps_exact_line_sizes():
     sf = as_size_function(inside_only)
     disc = Point(0.5, 0.5).buffer(0.5, quad_segs=32)
     xy = np.asarray(disc.exterior.coords)[:-1]
-    assert SizeLattice.build(sf, xy, sf(xy)) is None
+    assert SizeLattice.build(sf, xy, sf(xy), 0.78) is None
     m = cadquad.mesh(disc, size=inside_only)
     assert cadquad.quality(m).sj_min > 0.3
 
