@@ -148,7 +148,7 @@ def try_mapped(X: np.ndarray):
 #: a node's interior angle must be within this of a multiple of 90° to be submapped
 SUBMAP_TOL = np.deg2rad(30.0)
 #: Laplace solve: relative residual and iteration cap of the conjugate gradients
-_CG_TOL = 1e-12
+_CG_TOL = 1e-10
 _CG_MAX = 2000
 
 
@@ -231,24 +231,33 @@ def submap_mesh(X: np.ndarray):
         nb = np.stack([grid[ii + 1, jj], grid[ii - 1, jj], grid[ii, jj + 1], grid[ii, jj - 1]], 1)
         if (nb < 0).any():
             return None  # an interior point without four neighbours: not a grid face
-        P[K:] = _laplace(X, nb - K, K)
+        # start from the affine map of index space that fits the boundary best:
+        # exact for a uniform rectilinear grid, so the solve then has nothing to do
+        A = np.column_stack([ij, np.ones(K)]).astype(np.float64)
+        M = np.linalg.lstsq(A, X, rcond=None)[0]
+        guess = np.column_stack([ii, jj, np.ones(n_in)]).astype(np.float64) @ M
+        P[K:] = _laplace(X, nb - K, K, guess)
     return P, quads
 
 
-def _laplace(X, nb, K):
-    """Interior positions with ``4 x_i - sum of neighbours = 0`` (fixed boundary)."""
+def _laplace(X, nb, K, x0):
+    """Interior positions with ``4 x_i - sum of neighbours = 0`` (fixed boundary), from ``x0``."""
     n = len(nb)
     inner = nb >= 0
     rhs = np.zeros((n, 2))
     for c in range(4):
         bnd = ~inner[:, c]
         rhs[bnd] += X[nb[bnd, c] + K]
-    idx = np.where(inner, nb, 0)
+    cols = [np.flatnonzero(inner[:, c]) for c in range(4)]
+    srcs = [nb[inner[:, c], c] for c in range(4)]
 
     def A(x):
-        return 4.0 * x - (x[idx] * inner[..., None]).sum(1)
+        out = 4.0 * x
+        for c in range(4):
+            out[cols[c]] -= x[srcs[c]]
+        return out
 
-    x = np.zeros((n, 2))
+    x = x0.copy()
     r = rhs - A(x)
     p = r.copy()
     rr = (r * r).sum(0)
