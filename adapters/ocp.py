@@ -1407,8 +1407,11 @@ def mesh_shape(
         if not jobs:
             return []
         if workers is not None and workers > 1:
+            # faces in chunks (a few per worker): most faces of a real part cost a
+            # millisecond, far less than shipping one job to a process
+            chunk = max(1, len(jobs) // (4 * workers))
             with ProcessPoolExecutor(max_workers=workers) as pool:
-                return list(ticked(pool.map(_mesh_face_job, jobs), count))
+                return list(ticked(pool.map(_mesh_face_job, jobs, chunksize=chunk), count))
         if executor is not None:
             return list(ticked(executor.map(_mesh_face_job, jobs), count))
         return list(ticked((_mesh_face_job(j) for j in jobs), count))
