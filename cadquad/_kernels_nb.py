@@ -500,10 +500,33 @@ _REC = 22
 
 
 @nb.njit(cache=True)
+def _hexagon(quads, k1, i1, k2, i2, a, b, hexa):
+    """The hexagon of quad ``k1`` (edge a -> b at its corner ``i1``) and quad ``k2``
+    (b -> a at ``i2``), as ``b, c, d, a, e, f`` into ``hexa``; whether its nodes are distinct.
+    """
+    hexa[0] = b
+    hexa[1] = quads[k1, (i1 + 2) % 4]
+    hexa[2] = quads[k1, (i1 + 3) % 4]
+    hexa[3] = a
+    hexa[4] = quads[k2, (i2 + 2) % 4]
+    hexa[5] = quads[k2, (i2 + 3) % 4]
+    for x in range(6):
+        for y in range(x + 1, 6):
+            if hexa[x] == hexa[y]:
+                return False
+    return True
+
+
+@nb.njit(cache=True)
 def _g_set(quads, inc, cnt, d, val, k, q0, q1, q2, q3):
-    """Reference: ``_Topo._set``; False when a node would exceed its incidence slots."""
+    """Reference: ``_Topo._set``; a quad of -1s is empty (a quad the look-ahead collapsed).
+
+    False when a node would exceed its incidence slots.
+    """
     for i in range(4):
         v = quads[k, i]
+        if v < 0:
+            continue
         for s in range(cnt[v]):
             if inc[v, s] == k:
                 cnt[v] -= 1
@@ -518,6 +541,8 @@ def _g_set(quads, inc, cnt, d, val, k, q0, q1, q2, q3):
     ok = True
     for i in range(4):
         v = quads[k, i]
+        if v < 0:
+            continue
         present = False
         for s in range(cnt[v]):
             if inc[v, s] == k:
@@ -637,18 +662,7 @@ def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains, gmax):
                 jb += 1
             if quads[k2, (jb + 1) % 4] != a:
                 continue
-            hexa[0] = b
-            hexa[1] = quads[k, (i + 2) % 4]
-            hexa[2] = quads[k, (i + 3) % 4]
-            hexa[3] = a
-            hexa[4] = quads[k2, (jb + 2) % 4]
-            hexa[5] = quads[k2, (jb + 3) % 4]
-            distinct = True
-            for x in range(6):
-                for y in range(x + 1, 6):
-                    if hexa[x] == hexa[y]:
-                        distinct = False
-            if not distinct:
+            if not _hexagon(quads, k, i, k2, jb, a, b, hexa):
                 continue
             base = 4 - 2 * (d[a] + d[b])
             for sdiag in (1, 2):
@@ -1381,18 +1395,7 @@ def swap_pass(quads, xy, fix, dev, e, owner, pairs, cand, cg):
             i2 += 1
         if quads[q2, (i2 + 1) % 4] != a:
             continue
-        hexa[0] = b
-        hexa[1] = quads[q1, (i1 + 2) % 4]
-        hexa[2] = quads[q1, (i1 + 3) % 4]
-        hexa[3] = a
-        hexa[4] = quads[q2, (i2 + 2) % 4]
-        hexa[5] = quads[q2, (i2 + 3) % 4]
-        distinct = True
-        for x in range(6):
-            for y in range(x + 1, 6):
-                if hexa[x] == hexa[y]:
-                    distinct = False
-        if not distinct:
+        if not _hexagon(quads, q1, i1, q2, i2, a, b, hexa):
             continue
         before = 0
         for x in range(6):
@@ -1533,12 +1536,14 @@ def split_run(
     bufA = np.empty(16, dtype=np.int64)
     bufB = np.empty(16, dtype=np.int64)
     lenA = lenB = mode = i = a = b = bi = bj = 0
+    status = 0
     while ns > 0:
         t = ns - 1
         N = slen[t]
         stall = sstall[t]
         if processed + 1 > max_loops:
-            return 2, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed  # noqa: E501
+            status = 2
+            break
         lp = sbuf[soff[t] : soff[t] + N].copy()
         X = np.empty((N, 2))
         H = np.empty(N)
@@ -1568,22 +1573,8 @@ def split_run(
         if N == 6:
             mode, i = six_choice(X, H, fx, dg, guard, cw1, cw2)
             if mode == 0:
-                return (
-                    1,
-                    xy,
-                    h,
-                    fixed,
-                    degree,
-                    nn,
-                    sbuf,
-                    soff,
-                    slen,
-                    sstall,
-                    ns,
-                    quads,
-                    nq,
-                    processed,
-                )  # noqa: E501
+                status = 1
+                break
             if mode == 2:
                 cx = 0.0
                 cy = 0.0
@@ -1596,22 +1587,8 @@ def split_run(
                 cy = cy / 6.0
                 hm = hm / 6.0
                 if not _point_in_loop(cx, cy, X):
-                    return (
-                        1,
-                        xy,
-                        h,
-                        fixed,
-                        degree,
-                        nn,
-                        sbuf,
-                        soff,
-                        slen,
-                        sstall,
-                        ns,
-                        quads,
-                        nq,
-                        processed,
-                    )  # noqa: E501
+                    status = 1
+                    break
                 new_xy = np.empty((1, 2))
                 new_xy[0, 0] = cx
                 new_xy[0, 1] = cy
@@ -1629,22 +1606,8 @@ def split_run(
                     bj = jj
                     break
             if bi < 0:
-                return (
-                    1,
-                    xy,
-                    h,
-                    fixed,
-                    degree,
-                    nn,
-                    sbuf,
-                    soff,
-                    slen,
-                    sstall,
-                    ns,
-                    quads,
-                    nq,
-                    processed,
-                )  # noqa: E501
+                status = 1
+                break
             gap = bj - bi
             nmin = max(1, max(4 - gap, 4 - (N - gap)))
             a = lp[bi]
@@ -1747,7 +1710,7 @@ def split_run(
             sstall[ns] = stall + 1 if plen >= N else 0
             ns += 1
             top += plen
-    return 0, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed
+    return status, xy, h, fixed, degree, nn, sbuf, soff, slen, sstall, ns, quads, nq, processed
 
 
 # -- two-move look-ahead (reference: ``_lookahead``) ---------------------------
@@ -1757,48 +1720,6 @@ def split_run(
 # (0, k, quad) restores quad k, (1, k, ...) revives quad k, (2, v, ...) puts
 # node v back at its position in the float log.
 _LMV = 15
-
-
-@nb.njit(cache=True)
-def _l_set(quads, inc, cnt, d, val, k, q0, q1, q2, q3):
-    """Reference: ``_Topo._set``; a quad of -1s is empty (a collapsed quad).
-
-    False when a node would exceed its incidence slots.
-    """
-    for i in range(4):
-        v = quads[k, i]
-        if v < 0:
-            continue
-        for s in range(cnt[v]):
-            if inc[v, s] == k:
-                cnt[v] -= 1
-                inc[v, s] = inc[v, cnt[v]]
-                break
-        d[v] -= 1
-        val[v] -= 1
-    quads[k, 0] = q0
-    quads[k, 1] = q1
-    quads[k, 2] = q2
-    quads[k, 3] = q3
-    ok = True
-    for i in range(4):
-        v = quads[k, i]
-        if v < 0:
-            continue
-        present = False
-        for s in range(cnt[v]):
-            if inc[v, s] == k:
-                present = True
-                break
-        if not present:
-            if cnt[v] == inc.shape[1]:
-                ok = False
-            else:
-                inc[v, cnt[v]] = k
-                cnt[v] += 1
-        d[v] += 1
-        val[v] += 1
-    return ok
 
 
 @nb.njit(cache=True)
@@ -1819,7 +1740,7 @@ def _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, mark):
         k = log[e, 1]
         if t == 0:
             ok = (
-                _l_set(quads, inc, cnt, d, val, k, log[e, 2], log[e, 3], log[e, 4], log[e, 5])
+                _g_set(quads, inc, cnt, d, val, k, log[e, 2], log[e, 3], log[e, 4], log[e, 5])
                 and ok
             )
         elif t == 1:
@@ -1864,18 +1785,7 @@ def _l_moves(quads, inc, cnt, val, fix, alive, ks, nk, out):
                 jb += 1
             if quads[k2, (jb + 1) % 4] != a:
                 continue
-            hexa[0] = b
-            hexa[1] = quads[k, (i + 2) % 4]
-            hexa[2] = quads[k, (i + 3) % 4]
-            hexa[3] = a
-            hexa[4] = quads[k2, (jb + 2) % 4]
-            hexa[5] = quads[k2, (jb + 3) % 4]
-            distinct = True
-            for x in range(6):
-                for y in range(x + 1, 6):
-                    if hexa[x] == hexa[y]:
-                        distinct = False
-            if not distinct:
+            if not _hexagon(quads, k, i, k2, jb, a, b, hexa):
                 continue
             for sdiag in (1, 2):
                 out[n, 0] = 0
@@ -1973,8 +1883,8 @@ def _l_apply(quads, inc, cnt, d, val, alive, P, fix, cg, mv, log, flog, nlog, to
         k2 = mv[2]
         nlog = _l_log_quad(quads, log, nlog, k)
         nlog = _l_log_quad(quads, log, nlog, k2)
-        ok = _l_set(quads, inc, cnt, d, val, k, mv[3], mv[4], mv[5], mv[6])
-        ok = _l_set(quads, inc, cnt, d, val, k2, mv[7], mv[8], mv[9], mv[10]) and ok
+        ok = _g_set(quads, inc, cnt, d, val, k, mv[3], mv[4], mv[5], mv[6])
+        ok = _g_set(quads, inc, cnt, d, val, k2, mv[7], mv[8], mv[9], mv[10]) and ok
         touched[0] = k
         touched[1] = k2
         return 2, nlog, ok
@@ -1999,9 +1909,9 @@ def _l_apply(quads, inc, cnt, d, val, alive, P, fix, cg, mv, log, flog, nlog, to
         for x in range(4):
             if q[x] == c:
                 q[x] = a
-        ok = _l_set(quads, inc, cnt, d, val, j, q[0], q[1], q[2], q[3]) and ok
+        ok = _g_set(quads, inc, cnt, d, val, j, q[0], q[1], q[2], q[3]) and ok
     nlog = _l_log_quad(quads, log, nlog, k)
-    ok = _l_set(quads, inc, cnt, d, val, k, -1, -1, -1, -1) and ok
+    ok = _g_set(quads, inc, cnt, d, val, k, -1, -1, -1, -1) and ok
     log[nlog, 0] = 1
     log[nlog, 1] = k
     nlog += 1
