@@ -1713,7 +1713,9 @@ def estimate(shape_or_path, size) -> dict:
         model.classify()
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(shape, box, False, False)
-    x0, y0, z0, x1, y1, z1 = box.Get()
+    # corners rather than Get(): OCP 8 returns Get() as a struct it cannot convert
+    lo, hi = _vec(box.CornerMin()), _vec(box.CornerMax())
+    (x0, y0, z0), (x1, y1, z1) = lo, hi
     return {
         "faces": len(model.faces),
         "skipped": len(model.skipped),
