@@ -110,8 +110,6 @@ class FaceOptions:
             require_kernels()
 
 
-_TALLY = {True: 0, False: 0}
-
 #: how much better (in worst scaled Jacobian) a retry variant must be to be kept
 _REAL_GAIN = 0.01
 
@@ -200,7 +198,6 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         worst = float(corner_jacobians(P, quads).min())
         if best is None or worst > best[0] + _REAL_GAIN:
             best = (worst, P, quads, h)
-        _TALLY[(w, g) == (weights[0], guards[0])] += 1 if best[1] is P else 0
     if best is None:
         raise first_error
     return best[1], best[2], best[3]

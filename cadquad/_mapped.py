@@ -178,7 +178,7 @@ def _index_walk(X: np.ndarray):
         return None
     if len(np.unique(ij[:, 0] * (4 * K + 1) + ij[:, 1])) != K:
         return None
-    return ij - ij.min(0), k
+    return ij - ij.min(0)
 
 
 def submap_mesh(X: np.ndarray):
@@ -192,7 +192,7 @@ def submap_mesh(X: np.ndarray):
     walk = _index_walk(X)
     if walk is None:
         return None
-    ij, _ = walk
+    ij = walk
     K = len(X)
     ni, nj = ij.max(0) + 1
     grid = np.full((ni, nj), -1, dtype=np.int64)
@@ -281,9 +281,7 @@ def try_submapped(X: np.ndarray):
     if done is None:
         return None
     P, quads = done
-    ang = _interior_angles(X)
-    convex = ang < np.pi - CORNER_TURN
-    bound = float(min(0.6, 0.9 * np.sin(ang[convex]).min())) if convex.any() else 0.6
+    bound = corner_bound(X, np.flatnonzero(_interior_angles(X) < np.pi - CORNER_TURN))
     if corner_jacobians(P, quads).min() < bound:
         return None
     return P, quads

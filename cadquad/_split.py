@@ -502,8 +502,8 @@ class _Splitter:
             cross = X[:, 0] * np.roll(X[:, 1], -1) - np.roll(X[:, 0], -1) * X[:, 1]
             cA = np.concatenate([[0.0], np.cumsum(cross)])
             lchar = float(np.hypot(*(X.max(0) - X.min(0))))
+            area = 0.5 * cA[-1]
             for relax in (False, True):
-                area = 0.5 * cA[-1]
                 best = self._scan(
                     X, H, N, nx, th, bad, cbad, cA, area, lchar, (th, fixed, deg), lp, relax, strict
                 )
