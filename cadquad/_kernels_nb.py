@@ -6,7 +6,8 @@ import numba as nb
 import numpy as np
 
 from ._linesize import MAX_SAMPLES, REL_FLAT, SAMPLES_PER_H
-from ._smooth import _PROBE_RETRIES as PROBE_RETRIES
+from ._smooth import _GROW_STEPS as GROW_STEPS
+from ._smooth import _NEAR_FLAT as NEAR_FLAT
 
 TWO_PI = 2.0 * np.pi
 HALF_PI = np.pi / 2
@@ -348,48 +349,126 @@ def six_choice(X, H, fixed, deg, guard, cw1, cw2):
 
 
 @nb.njit(cache=True)
-def _quad_energy_at(P, quads, q, node, x, y, h2, w, delta):
-    """Energy of quad q with ``node`` moved to (x, y); reference ``_smooth._quad_energy``."""
-    qx = np.empty(4)
-    qy = np.empty(4)
+def _corner_derivs(e1x, e1y, e2x, e2y, h2, w, delta):
+    """``E, E_s, E_f, E_ss, E_sf, s`` of one corner; reference ``_smooth._corner_derivs``."""
+    det = e1x * e2y - e1y * e2x
+    fro = (e1x * e1x + e1y * e1y) + (e2x * e2x + e2y * e2y)
+    s = det / h2
+    f = fro / h2
+    if delta > 0:
+        r = np.sqrt(s * s + 4.0 * delta * delta)
+        sd = 0.5 * (s + r)
+        sd1 = sd / r
+        sd2 = 2.0 * delta * delta / (r * r * r)
+    else:
+        if not s > 0:
+            return np.inf, np.nan, np.nan, np.nan, np.nan, s
+        sd = s
+        sd1 = 1.0
+        sd2 = 0.0
+    sd_2 = sd * sd
+    sd_3 = sd_2 * sd
+    e = f / (2.0 * sd) + w * (0.5 * (s + 1.0 / sd) - 1.0)
+    e_f = 0.5 / sd
+    e_sf = -0.5 * sd1 / sd_2
+    e_s = f * e_sf + 0.5 * w * (1.0 - sd1 / sd_2)
+    e_ss = f * (sd1 * sd1 / sd_3 - 0.5 * sd2 / sd_2) + 0.5 * w * (
+        2.0 * sd1 * sd1 / sd_3 - sd2 / sd_2
+    )
+    if np.isnan(e):
+        e = np.inf
+    return e, e_s, e_f, e_ss, e_sf, s
+
+
+@nb.njit(cache=True)
+def _moving_corner(k, x, y, P, n, o, p):
+    """Corner ``k`` (0: at x, 1: next, 2: previous) of a quad moving with its node (x, y).
+
+    Returns ``e1, e2, ∂det/∂x, ∂fro/∂x, c``; reference ``_smooth._moving_corners``.
+    """
+    if k == 0:
+        ax, ay = P[n, 0] - x, P[n, 1] - y
+        bx, by = P[p, 0] - x, P[p, 1] - y
+        return ax, ay, bx, by, ay - by, bx - ax, -2.0 * ax - 2.0 * bx, -2.0 * ay - 2.0 * by, 4.0
+    if k == 1:
+        cx, cy = P[o, 0] - P[n, 0], P[o, 1] - P[n, 1]
+        dx, dy = x - P[n, 0], y - P[n, 1]
+        return cx, cy, dx, dy, -cy, cx, 2.0 * dx, 2.0 * dy, 2.0
+    gx, gy = x - P[p, 0], y - P[p, 1]
+    kx, ky = P[o, 0] - P[p, 0], P[o, 1] - P[p, 1]
+    return gx, gy, kx, ky, ky, -kx, 2.0 * gx, 2.0 * gy, 2.0
+
+
+@nb.njit(cache=True)
+def _quad_corner(quads, q, node):
     for c in range(4):
-        v = quads[q, c]
-        if v == node:
-            qx[c] = x
-            qy[c] = y
-        else:
-            qx[c] = P[v, 0]
-            qy[c] = P[v, 1]
-    e = 0.0
-    for c in range(4):
-        cn = (c + 1) % 4
-        cp = (c + 3) % 4
-        e1x = qx[cn] - qx[c]
-        e1y = qy[cn] - qy[c]
-        e2x = qx[cp] - qx[c]
-        e2y = qy[cp] - qy[c]
-        det = e1x * e2y - e1y * e2x
-        fro = (e1x * e1x + e1y * e1y) + (e2x * e2x + e2y * e2y)
-        s = det / h2
-        f = fro / h2
-        if delta > 0:
-            sd = 0.5 * (s + np.sqrt(s * s + 4.0 * delta * delta))
-            ec = f / (2.0 * sd) + w * (0.5 * (s + 1.0 / sd) - 1.0)
-        else:
-            if s <= 0:
-                return np.inf
-            ec = f / (2.0 * s) + w * (0.5 * (s + 1.0 / s) - 1.0)
-        e += ec
-    return e
+        if quads[q, c] == node:
+            return c
+    return -1
 
 
 @nb.njit(cache=True)
 def _node_energy(P, quads, hq2, ptr, inc, node, x, y, w, delta):
+    """Energy of the moving corners around ``node`` at (x, y); ``_sweep_color``'s energy."""
     e = 0.0
     for t in range(ptr[node], ptr[node + 1]):
         q = inc[t]
-        e += _quad_energy_at(P, quads, q, node, x, y, hq2[q], w, delta)
+        c = _quad_corner(quads, q, node)
+        n, o, p = quads[q, (c + 1) % 4], quads[q, (c + 2) % 4], quads[q, (c + 3) % 4]
+        eq = 0.0
+        for k in range(3):
+            e1x, e1y, e2x, e2y, _, _, _, _, _ = _moving_corner(k, x, y, P, n, o, p)
+            ek = _corner_derivs(e1x, e1y, e2x, e2y, hq2[q], w, delta)[0]
+            eq = ek if k == 0 else eq + ek
+        e += eq
     return e
+
+
+@nb.njit(cache=True)
+def _node_newton(P, quads, hq2, ptr, inc, node, w, delta):
+    """Energy, gradient and Hessian at ``node``; reference ``_smooth._local_newton``."""
+    x = P[node, 0]
+    y = P[node, 1]
+    f0 = 0.0
+    gx = 0.0
+    gy = 0.0
+    hxx = 0.0
+    hxy = 0.0
+    hyy = 0.0
+    smin = np.inf
+    for t in range(ptr[node], ptr[node + 1]):
+        q = inc[t]
+        h2 = hq2[q]
+        h4 = h2 * h2
+        c = _quad_corner(quads, q, node)
+        n, o, p = quads[q, (c + 1) % 4], quads[q, (c + 2) % 4], quads[q, (c + 3) % 4]
+        qe = qgx = qgy = qxx = qxy = qyy = 0.0
+        for k in range(3):
+            e1x, e1y, e2x, e2y, gdx, gdy, gfx, gfy, cf = _moving_corner(k, x, y, P, n, o, p)
+            e, e_s, e_f, e_ss, e_sf, s = _corner_derivs(e1x, e1y, e2x, e2y, h2, w, delta)
+            smin = min(smin, s)
+            tgx = (e_f * gfx + e_s * gdx) / h2
+            tgy = (e_f * gfy + e_s * gdy) / h2
+            diag = e_f * cf / h2
+            txx = (e_sf * (2.0 * gfx * gdx) + e_ss * gdx * gdx) / h4 + diag
+            txy = (e_sf * (gfx * gdy + gdx * gfy) + e_ss * gdx * gdy) / h4
+            tyy = (e_sf * (2.0 * gfy * gdy) + e_ss * gdy * gdy) / h4 + diag
+            if k == 0:
+                qe, qgx, qgy, qxx, qxy, qyy = e, tgx, tgy, txx, txy, tyy
+            else:
+                qe += e
+                qgx += tgx
+                qgy += tgy
+                qxx += txx
+                qxy += txy
+                qyy += tyy
+        f0 += qe
+        gx += qgx
+        gy += qgy
+        hxx += qxx
+        hxy += qxy
+        hyy += qyy
+    return f0, gx, gy, hxx, hxy, hyy, smin
 
 
 @nb.njit(cache=True)
@@ -408,25 +487,7 @@ def sweep_color(P, quads, hq2, h, nodes, ptr, inc, w, delta, active, wake, tol):
             continue
         x0 = P[v, 0]
         y0 = P[v, 1]
-        st = 1e-3 * h[v]
-        f0 = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0, w, delta)
-        for attempt in range(PROBE_RETRIES + 1):
-            if attempt > 0:
-                st = st / 16.0
-            fxp = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0, w, delta)
-            fxm = _node_energy(P, quads, hq2, ptr, inc, v, x0 - st, y0, w, delta)
-            fyp = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 + st, w, delta)
-            fym = _node_energy(P, quads, hq2, ptr, inc, v, x0, y0 - st, w, delta)
-            fxy = _node_energy(P, quads, hq2, ptr, inc, v, x0 + st, y0 + st, w, delta)
-            finite = np.isfinite(fxp) and np.isfinite(fxm) and np.isfinite(fyp)
-            finite = finite and np.isfinite(fym) and np.isfinite(fxy)
-            if finite or not np.isfinite(f0):
-                break
-        gx = (fxp - fxm) / (2 * st)
-        gy = (fyp - fym) / (2 * st)
-        hxx = (fxp - 2 * f0 + fxm) / st**2
-        hyy = (fyp - 2 * f0 + fym) / st**2
-        hxy = (fxy - fxp - fyp + f0) / st**2
+        f0, gx, gy, hxx, hxy, hyy, smin = _node_newton(P, quads, hq2, ptr, inc, v, w, delta)
         det = hxx * hyy - hxy * hxy
         newton_ok = np.isfinite(det) and det > 0 and hxx > 0
         dx = 0.0
@@ -444,21 +505,40 @@ def sweep_color(P, quads, hq2, h, nodes, ptr, inc, w, delta, active, wake, tol):
             cap = 0.5 * h[v] / dn
             dx = dx * cap
             dy = dy * cap
-        if not (np.isfinite(dx) and np.isfinite(dy)):
+        if not (np.isfinite(dx) and np.isfinite(dy) and np.isfinite(f0)):
             dx = 0.0
             dy = 0.0
         alpha = 1.0
         bx = x0
         by = y0
-        for _ in range(8):
+        fbest = f0
+        full = False
+        for it in range(8):
             tx = x0 + alpha * dx
             ty = y0 + alpha * dy
             ft = _node_energy(P, quads, hq2, ptr, inc, v, tx, ty, w, delta)
             if np.isfinite(ft) and ft < f0:
                 bx = tx
                 by = ty
+                fbest = ft
+                full = it == 0
                 break
             alpha = 0.5 * alpha
+        if full and smin < NEAR_FLAT:
+            mult = 2.0
+            dlen = np.hypot(dx, dy)
+            for _ in range(GROW_STEPS):
+                if not mult * dlen <= 0.5 * h[v]:
+                    break
+                tx = x0 + mult * dx
+                ty = y0 + mult * dy
+                ft = _node_energy(P, quads, hq2, ptr, inc, v, tx, ty, w, delta)
+                if not (np.isfinite(ft) and ft < fbest):
+                    break
+                bx = tx
+                by = ty
+                fbest = ft
+                mult = 2.0 * mult
         P[v, 0] = bx
         P[v, 1] = by
         m = np.hypot(bx - x0, by - y0) / h[v]

@@ -24,8 +24,8 @@ drops to 0 as soon as every corner is clearly valid.
 
 Each sweep is a Gauss-Seidel pass done colour by colour: nodes of one colour
 share no quad, so they are moved together (vectorised) and each one's local
-problem is exact. A node takes a Newton step on its local energy (gradient
-and 2×2 Hessian by central differences) with a backtracking line search that
+problem is exact. A node takes a Newton step on its local energy (exact
+gradient and 2×2 Hessian, ``_local_newton``) with a backtracking line search that
 only accepts decrease. Boundary nodes never move.
 """
 
@@ -39,6 +39,8 @@ __all__ = ["smooth_points", "smooth_mesh", "color_nodes"]
 
 _EPS_TANGLE = 0.05
 _EPS_FLAT = 1e-8  # corners with det S below this (normalised) count as tangled
+_NEAR_FLAT = 0.05  # a node with a corner below this is pushed off the barrier faster
+_GROW_STEPS = 30
 
 
 def color_nodes(quads: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
@@ -72,18 +74,6 @@ def _corner_terms(Q: np.ndarray, h2: np.ndarray):
     det = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
     fro = (e1 * e1).sum(-1) + (e2 * e2).sum(-1)
     return det / h2[:, None], fro / h2[:, None]
-
-
-def _quad_energy(Q, h2, w_size, delta):
-    s, f = _corner_terms(Q, h2)
-    if delta > 0:
-        sd = 0.5 * (s + np.sqrt(s * s + 4.0 * delta * delta))
-        e = f / (2.0 * sd) + w_size * (0.5 * (s + 1.0 / sd) - 1.0)
-    else:
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e = f / (2.0 * s) + w_size * (0.5 * (s + 1.0 / s) - 1.0)
-        e = np.where(s > 0, e, np.inf)
-    return e.sum(1)
 
 
 class _ColorSet:
@@ -197,21 +187,86 @@ def smooth_points(
     return P
 
 
-#: retries of the finite-difference probes with a 16 times smaller step
-_PROBE_RETRIES = 4
+def _corner_derivs(e1, e2, h2, w, delta):
+    """Energy of corners with edge vectors ``e1``, ``e2`` (K, 2), and its partials.
+
+    Returns ``E, E_s, E_f, E_ss, E_sf, s`` (each (K,)) of ``E(s, f)`` in the module
+    docstring, with ``s = det[e1, e2] / h²`` and ``f = (|e1|² + |e2|²) / h²``.
+    With ``δ = 0``, ``σ_δ = σ`` (``E`` is infinite where ``σ <= 0``); otherwise
+    ``σ_δ' = σ_δ / r`` and ``σ_δ'' = 2δ² / r³`` with ``r = sqrt(σ² + 4δ²)``.
+    The operations are written in the order of the compiled twin
+    (``_kernels_nb._corner_derivs``) so both round alike.
+    """
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    fro = (e1[:, 0] * e1[:, 0] + e1[:, 1] * e1[:, 1]) + (e2[:, 0] * e2[:, 0] + e2[:, 1] * e2[:, 1])
+    s = det / h2
+    f = fro / h2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if delta > 0:
+            r = np.sqrt(s * s + 4.0 * delta * delta)
+            sd = 0.5 * (s + r)
+            sd1 = sd / r
+            sd2 = 2.0 * delta * delta / (r * r * r)
+        else:
+            sd = np.where(s > 0, s, np.nan)
+            sd1 = np.ones_like(s)
+            sd2 = np.zeros_like(s)
+        sd_2 = sd * sd
+        sd_3 = sd_2 * sd
+        e = f / (2.0 * sd) + w * (0.5 * (s + 1.0 / sd) - 1.0)
+        e_f = 0.5 / sd
+        e_sf = -0.5 * sd1 / sd_2
+        e_s = f * e_sf + 0.5 * w * (1.0 - sd1 / sd_2)
+        e_ss = f * (sd1 * sd1 / sd_3 - 0.5 * sd2 / sd_2) + 0.5 * w * (
+            2.0 * sd1 * sd1 / sd_3 - sd2 / sd_2
+        )
+    return np.where(np.isnan(e), np.inf, e), e_s, e_f, e_ss, e_sf, s
 
 
-def _probes(energy, x0, step):
-    """Energies at the five finite-difference probes around ``x0``."""
-    ex = np.column_stack([step, np.zeros(len(step))])
-    ey = np.column_stack([np.zeros(len(step)), step])
+def _moving_corners(x, pn, po, pp):
+    """The three corners of a quad that move with its node ``x`` (the fourth does not).
+
+    ``pn``, ``po``, ``pp``: the next, opposite and previous node (K, 2). Each
+    corner is ``(e1, e2, ∂det/∂x, ∂fro/∂x, c)`` with ``∂²fro/∂x² = c I``.
+    """
+    a, b = pn - x, pp - x  # the corner at x itself
+    c, d = po - pn, x - pn  # at the next node
+    g, k = x - pp, po - pp  # at the previous node
     return (
-        energy(x0 + ex),
-        energy(x0 - ex),
-        energy(x0 + ey),
-        energy(x0 - ey),
-        energy(x0 + ex + ey),
+        (a, b, np.column_stack([a[:, 1] - b[:, 1], b[:, 0] - a[:, 0]]), -2.0 * a - 2.0 * b, 4.0),
+        (c, d, np.column_stack([-c[:, 1], c[:, 0]]), 2.0 * d, 2.0),
+        (g, k, np.column_stack([k[:, 1], -k[:, 0]]), 2.0 * g, 2.0),
     )
+
+
+def _local_newton(x, pn, po, pp, h2, w, delta):
+    """Energy, gradient and Hessian in ``x`` of the three moving corners of each row.
+
+    Exact derivatives of ``E(s(x), f(x))``: ``s`` is affine in ``x`` and ``f``
+    quadratic with Hessian ``c I``, so
+    ``∇E = (E_f ∇F + E_s ∇D) / h²`` and
+    ``∇²E = (E_sf (∇F ∇Dᵀ + ∇D ∇Fᵀ) + E_ss ∇D ∇Dᵀ) / h⁴ + E_f c / h² I``.
+    (Earlier versions took them by central differences: five more energy
+    evaluations per node, and probes that crossed the barrier near a flat
+    corner had to be retaken with smaller steps.)
+    Returns ``(E, gx, gy, hxx, hxy, hyy)`` per row, corners summed in the order
+    at x, next, previous, and the smallest normalised ``det`` of those corners.
+    """
+    out = [0.0] * 6
+    smin = np.inf
+    for k, (e1, e2, gd, gf, cf) in enumerate(_moving_corners(x, pn, po, pp)):
+        e, e_s, e_f, e_ss, e_sf, s = _corner_derivs(e1, e2, h2, w, delta)
+        smin = np.minimum(smin, s)
+        h4 = h2 * h2
+        gx = (e_f * gf[:, 0] + e_s * gd[:, 0]) / h2
+        gy = (e_f * gf[:, 1] + e_s * gd[:, 1]) / h2
+        diag = e_f * cf / h2
+        hxx = (e_sf * (2.0 * gf[:, 0] * gd[:, 0]) + e_ss * gd[:, 0] * gd[:, 0]) / h4 + diag
+        hxy = (e_sf * (gf[:, 0] * gd[:, 1] + gd[:, 0] * gf[:, 1]) + e_ss * gd[:, 0] * gd[:, 1]) / h4
+        hyy = (e_sf * (2.0 * gf[:, 1] * gd[:, 1]) + e_ss * gd[:, 1] * gd[:, 1]) / h4 + diag
+        terms = (e, gx, gy, hxx, hxy, hyy)
+        out = list(terms) if k == 0 else [o + t for o, t in zip(out, terms)]
+    return out, smin
 
 
 def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -> float:
@@ -220,54 +275,44 @@ def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -
     k = len(nodes)
     if not k:
         return 0.0
-    # the quads around the selected nodes, renumbered to the selection
+    # the quads around the selected nodes, renumbered to the selection; the
+    # other nodes of those quads are of other colours and stay put
     rank = np.cumsum(sel) - 1
     keep = sel[cs.owner]
     qidx = cs.qidx[keep]
     corner = cs.corner[keep]
     owner = rank[cs.owner[keep]]
-    Qbase = P[quads[qidx]]
-    h2 = hq2[qidx]
+    Q = quads[qidx]
     rows = np.arange(len(qidx))
+    pn = P[Q[rows, (corner + 1) % 4]]
+    po = P[Q[rows, (corner + 2) % 4]]
+    pp = P[Q[rows, (corner + 3) % 4]]
+    h2 = hq2[qidx]
+
+    def per_node(values):
+        return np.bincount(owner, weights=values, minlength=k)
 
     def energy(X):
-        Q = Qbase.copy()
-        Q[rows, corner] = X[owner]
-        return np.bincount(owner, weights=_quad_energy(Q, h2, w, delta), minlength=k)
+        x = X[owner]
+        e = [
+            _corner_derivs(e1, e2, h2, w, delta)[0] for e1, e2, *_ in _moving_corners(x, pn, po, pp)
+        ]
+        return per_node((e[0] + e[1]) + e[2])
 
     x0 = P[nodes].copy()
-    step = 1e-3 * h[nodes]
-    f0 = energy(x0)
-    # A node closer to the barrier than the probe step would see infinite
-    # energy on one side and never move (a valence-3 node left at a flat
-    # angle stayed there): its probes are retaken with the step divided by
-    # 16, up to _PROBE_RETRIES times.
-    fxp, fxm, fyp, fym, fxy = _probes(energy, x0, step)
-    for _ in range(_PROBE_RETRIES):
-        finite = np.isfinite(fxp) & np.isfinite(fxm) & np.isfinite(fyp) & np.isfinite(fym)
-        far = np.isfinite(f0) & ~(finite & np.isfinite(fxy))
-        if not far.any():
-            break
-        step = np.where(far, step / 16.0, step)
-        again = _probes(energy, x0, step)
-        fxp, fxm, fyp, fym, fxy = (
-            np.where(far, b, a) for a, b in zip((fxp, fxm, fyp, fym, fxy), again)
-        )
-    # what is still infinite has NaN differences: the Newton test below
-    # rejects them and the step is zeroed
+    terms, row_smin = _local_newton(x0[owner], pn, po, pp, h2, w, delta)
+    f0, gx, gy, hxx, hxy, hyy = (per_node(t) for t in terms)
+    smin = np.full(k, np.inf)
+    np.minimum.at(smin, owner, row_smin)
     with np.errstate(invalid="ignore", over="ignore"):
-        gx = (fxp - fxm) / (2 * step)
-        gy = (fyp - fym) / (2 * step)
-        hxx = (fxp - 2 * f0 + fxm) / step**2
-        hyy = (fyp - 2 * f0 + fym) / step**2
-        hxy = (fxy - fxp - fyp + f0) / step**2
         det = hxx * hyy - hxy * hxy
     newton_ok = np.isfinite(det) & (det > 0) & (hxx > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         dx = np.where(newton_ok, -(hyy * gx - hxy * gy) / det, 0.0)
         dy = np.where(newton_ok, -(-hxy * gx + hxx * gy) / det, 0.0)
     # where the local Hessian is not positive, a gradient step scaled to h
-    gnorm = np.hypot(gx, gy)
+    with np.errstate(invalid="ignore"):
+        gnorm = np.hypot(gx, gy)
     fallback = ~newton_ok | ~np.isfinite(dx) | ~np.isfinite(dy)
     with np.errstate(divide="ignore", invalid="ignore"):
         sc = np.where(gnorm > 0, 0.2 * h[nodes] / gnorm, 0.0)
@@ -279,19 +324,40 @@ def _sweep_color(P, quads, hq2, h, cs: _ColorSet, w, delta, active, wake, tol) -
         dn = np.hypot(dx, dy)
     cap = np.where(dn > 0.5 * h[nodes], 0.5 * h[nodes] / np.where(dn > 0, dn, 1), 1.0)
     d = np.column_stack([dx * cap, dy * cap])
-    d[~np.isfinite(d).all(1)] = 0.0
+    d[~np.isfinite(d).all(1) | ~np.isfinite(f0)] = 0.0
     alpha = np.ones(k)
     accepted = np.zeros(k, dtype=bool)
     xbest = x0.copy()
-    for _ in range(8):
+    fbest = f0.copy()
+    for it in range(8):
         trial = x0 + alpha[:, None] * d
         ft = energy(trial)
         good = (~accepted) & np.isfinite(ft) & (ft < f0)
         xbest[good] = trial[good]
+        fbest[good] = ft[good]
+        if it == 0:
+            full = good.copy()
         accepted |= good
         if accepted.all():
             break
         alpha = np.where(accepted, alpha, 0.5 * alpha)
+    # Next to the barrier (a corner nearly flat) Newton only moves the node
+    # off it by half its distance per sweep: a full step that was accepted
+    # there is doubled while the energy keeps falling, up to 0.5 h
+    grow = full & (smin < _NEAR_FLAT)
+    mult = 2.0
+    dlen = np.hypot(d[:, 0], d[:, 1])
+    for _ in range(_GROW_STEPS):
+        grow &= mult * dlen <= 0.5 * h[nodes]
+        if not grow.any():
+            break
+        trial = x0 + mult * d
+        ft = energy(trial)
+        better = grow & np.isfinite(ft) & (ft < fbest)
+        xbest[better] = trial[better]
+        fbest[better] = ft[better]
+        grow = better
+        mult = 2.0 * mult
     P[nodes] = xbest
     disp = np.hypot(*(xbest - x0).T) / h[nodes]
     woke = nodes[disp > tol]

@@ -92,14 +92,14 @@ def _grid_with_a_node_at_the_barrier():
 
 
 @pytest.mark.parametrize("compiled", [False, True])
-def test_smoothing_moves_a_node_closer_to_the_barrier_than_its_probe_step(compiled):
+def test_smoothing_moves_a_node_off_the_barrier(compiled):
     P, Q, fixed = _grid_with_a_node_at_the_barrier()
     h = np.ones(len(P))
     out = smooth_points(P, Q, fixed, h, size=as_size_function(1.0), compiled=compiled)
     assert np.hypot(*(out[12] - [2.0, 2.0])) < 0.1  # it went back to the centre
 
 
-def test_probe_retries_match_between_kernel_and_reference():
+def test_barrier_push_matches_between_kernel_and_reference():
     P, Q, fixed = _grid_with_a_node_at_the_barrier()
     h = np.ones(len(P))
     sf = as_size_function(1.0)
@@ -247,3 +247,34 @@ def test_lookahead_kernel_moved_on_most_random_domains():
     if len(_LOOKAHEAD_MOVES) < 10:
         pytest.skip("the random-domain test did not run first")
     assert sum(_LOOKAHEAD_MOVES) >= len(_LOOKAHEAD_MOVES) / 3, _LOOKAHEAD_MOVES
+
+
+@pytest.mark.parametrize("delta", [0.0, 0.05])
+def test_smoothing_derivatives_are_those_of_the_energy(delta):
+    """The Newton step's exact gradient and Hessian agree with central differences."""
+    from cadquad._smooth import _local_newton
+
+    rng = np.random.default_rng(7)
+    # rows: a node x and the next, opposite, previous nodes of a convex quad around it
+    x = rng.uniform(-0.1, 0.1, (20, 2))
+    pn = np.array([1.0, 0.0]) + rng.uniform(-0.1, 0.1, (20, 2))
+    po = np.array([1.0, 1.0]) + rng.uniform(-0.1, 0.1, (20, 2))
+    pp = np.array([0.0, 1.0]) + rng.uniform(-0.1, 0.1, (20, 2))
+    h2 = rng.uniform(0.5, 2.0, 20)
+    (e, gx, gy, hxx, hxy, hyy), _ = _local_newton(x, pn, po, pp, h2, 0.5, delta)
+
+    def energy(X):
+        return _local_newton(X, pn, po, pp, h2, 0.5, delta)[0][0]
+
+    st = 1e-5
+    ex, ey = np.array([st, 0.0]), np.array([0.0, st])
+    np.testing.assert_allclose(gx, (energy(x + ex) - energy(x - ex)) / (2 * st), rtol=1e-6)
+    np.testing.assert_allclose(gy, (energy(x + ey) - energy(x - ey)) / (2 * st), rtol=1e-6)
+    gxp = _local_newton(x + ey, pn, po, pp, h2, 0.5, delta)[0][1]
+    gxm = _local_newton(x - ey, pn, po, pp, h2, 0.5, delta)[0][1]
+    np.testing.assert_allclose(hxy, (gxp - gxm) / (2 * st), rtol=1e-5, atol=1e-8)
+    for g, hh, e_ in ((1, hxx, ex), (2, hyy, ey)):
+        gp = _local_newton(x + e_, pn, po, pp, h2, 0.5, delta)[0][g]
+        gm = _local_newton(x - e_, pn, po, pp, h2, 0.5, delta)[0][g]
+        np.testing.assert_allclose(hh, (gp - gm) / (2 * st), rtol=1e-5)
+    assert (hxx > 0).all() and (hxx * hyy - hxy**2 > 0).all()  # convex near a good quad
