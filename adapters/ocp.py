@@ -674,8 +674,24 @@ def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
     return out
 
 
-def _points_at(curve, params) -> np.ndarray:
-    return np.array([_vec(curve.Value(float(u))) for u in params]).reshape(-1, 3)
+def _points_at(curve, params, kind: str = "general") -> np.ndarray:
+    """Points of ``curve`` at ``params``: lines and circles in closed form (OCCT's
+    ``ElCLib`` formulas, vectorised: one ``Value`` call per point cost more than the
+    meshing of most small faces), other curves point by point."""
+    params = np.asarray(params, dtype=np.float64)
+    if kind == "line":
+        line = curve.Line()
+        return _vec(line.Location()) + params[:, None] * _vec(line.Direction())
+    if kind == "circle":
+        circ = curve.Circle()
+        pos, r = circ.Position(), circ.Radius()
+        return (
+            _vec(pos.Location())
+            + (r * np.cos(params))[:, None] * _vec(pos.XDirection())
+            + (r * np.sin(params))[:, None] * _vec(pos.YDirection())
+        )
+    pts = [curve.Value(float(u)) for u in params]
+    return np.array([(p.X(), p.Y(), p.Z()) for p in pts], dtype=np.float64).reshape(-1, 3)
 
 
 def _sample_edge(edge: _Edge, sf: SizeFunction):
@@ -714,13 +730,18 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
                 )
         else:
             u = u1 + s / scale
-        pts = _points_at(curve, u)
+        pts = _points_at(curve, u, kind)
         return s, u, pts, _model_sizes(sf, pts)
 
-    s, u, pts, h = at(_SAMPLE_FIRST)
-    want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / h.min()) + 1))
-    if want > _SAMPLE_FIRST:
-        s, u, pts, h = at(want)
+    if sf.constant is not None:
+        # the size is known without looking: sample once, as densely as it needs
+        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / sf.constant) + 1))
+        s, u, pts, h = at(max(want, _SAMPLE_FIRST))
+    else:
+        s, u, pts, h = at(_SAMPLE_FIRST)
+        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / h.min()) + 1))
+        if want > _SAMPLE_FIRST:
+            s, u, pts, h = at(want)
     edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
     edge.nstar = float(inverse_size_integral(s, h)[-1])
     return curve, kind, scale
@@ -731,7 +752,7 @@ def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
     with _kernel_guard("placing its nodes", f"edge {edge.eid}"):
         params = _params_at(curve, kind, scale, edge.u_first, edge.s, edge.u, s_nodes)
         params[0], params[-1] = edge.u_first, edge.u_last
-        pts = _points_at(curve, params)
+        pts = _points_at(curve, params, kind)
     # the end nodes are the vertices, shared with every other edge that meets there
     pts[0] = model.vertex_point(edge.v_first)
     pts[-1] = model.vertex_point(edge.v_last)

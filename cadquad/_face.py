@@ -186,12 +186,13 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     weights = [opt.split.weights]
     weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
+    lattices = {}
     for w, g in ((w, g) for w in weights for g in guards):
         if best is not None and (nb > opt.retry_below or best[0] >= opt.retry_quality):
             break
         split = replace(opt.split, flat_angle_guard=g, weights=w)
         try:
-            P, quads, h = _pipeline(loops, nb, size, replace(opt, split=split), compiled)
+            P, quads, h = _pipeline(loops, nb, size, replace(opt, split=split), compiled, lattices)
         except MeshingError as exc:
             first_error = first_error or exc
             continue
@@ -244,10 +245,10 @@ def _sharp_tips(loops, tip_angle):
     return out, tips
 
 
-def _pipeline(loops, nb, size, opt, compiled):
+def _pipeline(loops, nb, size, opt, compiled, lattices=None):
     """Split, make up, smooth and repair one face (see the module docstring)."""
     split_input, tips = _sharp_tips(loops, opt.tip_angle) if opt.tip_angle > 0 else (loops, [])
-    P, quads, h = split_loops(split_input, size, opt.split, compiled=compiled)
+    P, quads, h = split_loops(split_input, size, opt.split, compiled=compiled, lattices=lattices)
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:nb] = True
     if tips:

@@ -681,7 +681,12 @@ class _Splitter:
 
 
 def split_loops(
-    loops_xy: list[np.ndarray], size, options: SplitOptions | None = None, *, compiled=None
+    loops_xy: list[np.ndarray],
+    size,
+    options: SplitOptions | None = None,
+    *,
+    compiled=None,
+    lattices: dict | None = None,
 ):
     """Mesh a face given by its discretized boundary loops into quads.
 
@@ -694,6 +699,10 @@ def split_loops(
     compiled : bool, optional
         Use the numba kernels (default: when numba is installed) or the
         numpy reference (``False``).
+    lattices : dict, optional
+        Size lattices already built for these boundaries (keyed by their
+        nodes), filled in here: the variants of one face sample a variable
+        size once, not once per variant.
 
     Returns
     -------
@@ -711,11 +720,16 @@ def split_loops(
         kernels = require_kernels() if compiled else get_kernels()
     else:
         kernels = None
+    lattice = None
     if size.constant is None:
-        area = sum(signed_area(lp) for lp in loops_xy)
-        lattice = SizeLattice.build(size, xy, nodes.h[: len(xy)], area)
-    else:
-        lattice = None
+        key = xy.tobytes()
+        if lattices is not None and key in lattices:
+            lattice = lattices[key]
+        else:
+            area = sum(signed_area(lp) for lp in loops_xy)
+            lattice = SizeLattice.build(size, xy, nodes.h[: len(xy)], area)
+            if lattices is not None:
+                lattices[key] = lattice
     sp = _Splitter(nodes, size, options, kernels, lattice)
     single = sp.merge_holes(loops)
     sp.run(single)
