@@ -175,7 +175,7 @@ def mesh(
         :class:`cadquad._split.SplitOptions` fields): ``makeup``,
         ``lookahead``, ``glide``, ``smooth``, ``smooth_iterations``, ``size_weight``,
         ``min_jacobian``, ``repair_rounds``, ``retry_guards``,
-        ``retry_weights``, ``retry_below``, ``retry_quality``, ``mapped``,
+        ``retry_weights``, ``retry_below``, ``retry_quality``, ``retry_margin``, ``mapped``,
         ``tip_angle``, ``compiled``, ``weights``, ``closure_weights``,
         ``min_line_angle``, ``flat_angle_guard``, ``max_loops``. The paper's
         algorithm alone: ``lookahead=False, glide=False, mapped=False,

@@ -18,7 +18,14 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
-from ._mapped import follows_size, try_mapped, try_submapped
+from ._mapped import (
+    CORNER_TURN,
+    corner_bound,
+    follows_size,
+    interior_angles,
+    try_mapped,
+    try_submapped,
+)
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
@@ -68,12 +75,19 @@ class FaceOptions:
         (every combination); the valid mesh with the best worst element is
         kept. Larger faces try them in turn only if meshing fails. The
         paper's algorithm alone: ``retry_guards=(), retry_weights=()``.
-    retry_quality : float
+    retry_quality, retry_margin : float
         The variants are tried only when the first valid mesh has a corner
-        whose scaled Jacobian is below this: on real parts most faces mesh
-        well the first time (a later variant was better on 27 of about 600
-        faces of 13 parts, always on faces that started below 0.75), and
-        four pipelines per face were most of the time spent on them.
+        whose scaled Jacobian is below ``retry_quality`` and below what the
+        face's corners allow (``min(0.6, 0.9 sin θ_min)``, ``_mapped.corner_bound``)
+        plus ``retry_margin``: on real parts most faces mesh well the first
+        time, and four pipelines per face were most of the time spent on them.
+        Measured on the 13 parts of ``../shared/real-step`` (183 faces through
+        this pipeline, 144 of them below 0.75 first): a variant gained 0.01 or
+        more on 23 faces, 17 of them below their corner bound. A margin of 0.1
+        skips the variants on 57 faces (0.8 s of the 6.1 s spent on these
+        faces) and loses one gain (0.734 -> 0.809, far above its bound 0.6);
+        0.05 skipped 77 but lost the benchmark L-bracket's 0.734 (0.666) and
+        the graded rotated squares' 0.717 (0.693).
     mapped : bool
         Mesh four-sided faces (four corners, opposite sides with equal
         segment counts) by transfinite interpolation, and other rectilinear
@@ -99,6 +113,7 @@ class FaceOptions:
     tip_angle: float = float(np.deg2rad(12.0))
     retry_below: int = 400
     retry_quality: float = 0.75
+    retry_margin: float = 0.1
     mapped: bool = True
 
     def __post_init__(self):
@@ -187,8 +202,9 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
     lattices = {}
+    good_enough = min(opt.retry_quality, _corner_bound(loops) + opt.retry_margin)
     for w, g in ((w, g) for w in weights for g in guards):
-        if best is not None and (nb > opt.retry_below or best[0] >= opt.retry_quality):
+        if best is not None and (nb > opt.retry_below or best[0] >= good_enough):
             break
         split = replace(opt.split, flat_angle_guard=g, weights=w)
         try:
@@ -202,6 +218,16 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     if best is None:
         raise first_error
     return best[1], best[2], best[3]
+
+
+def _corner_bound(loops) -> float:
+    """``min(0.6, 0.9 sin θ_min)`` over the corners (turns above 30°) of every loop."""
+    bounds = []
+    for X in loops:
+        corners = np.flatnonzero(interior_angles(X) < np.pi - CORNER_TURN)
+        if len(corners):
+            bounds.append(corner_bound(X, corners))
+    return min(bounds, default=0.6)
 
 
 def _sharp_tips(loops, tip_angle):

@@ -36,7 +36,8 @@ __all__ = ["four_corners", "mapped_mesh", "try_mapped", "submap_mesh", "try_subm
 CORNER_TURN = np.deg2rad(30.0)
 
 
-def _interior_angles(X: np.ndarray) -> np.ndarray:
+def interior_angles(X: np.ndarray) -> np.ndarray:
+    """Angle at each node of a loop, measured on its left (the face's side), in [0, 2π)."""
     nxt = np.roll(X, -1, axis=0) - X
     prv = np.roll(X, 1, axis=0) - X
     ang = np.arctan2(nxt[:, 0] * prv[:, 1] - nxt[:, 1] * prv[:, 0], (nxt * prv).sum(1))
@@ -51,7 +52,7 @@ def four_corners(X: np.ndarray) -> np.ndarray | None:
     loop qualifies when it has exactly four corners and opposite sides carry
     the same number of segments.
     """
-    ang = _interior_angles(X)
+    ang = interior_angles(X)
     if (ang > np.pi + CORNER_TURN).any():
         return None
     c = np.flatnonzero(ang < np.pi - CORNER_TURN)
@@ -127,7 +128,7 @@ def corner_bound(X: np.ndarray, corners: np.ndarray) -> float:
     the geometry allows (a strongly skewed or curved four-sided face) is left
     to the general pipeline.
     """
-    ang = _interior_angles(X)[corners]
+    ang = interior_angles(X)[corners]
     return float(min(0.6, 0.9 * np.sin(ang).min()))
 
 
@@ -162,7 +163,7 @@ def _index_walk(X: np.ndarray):
     turn and visits no grid point twice (Whitehouse's and Ruiz-Gironès &
     Sarrate's submapping, with the segment counts already fixed).
     """
-    ang = _interior_angles(X)
+    ang = interior_angles(X)
     k = np.rint(ang / (np.pi / 2)).astype(np.int64)
     if (np.abs(ang - k * (np.pi / 2)) > SUBMAP_TOL).any() or ((k < 1) | (k > 3)).any():
         return None
@@ -281,7 +282,7 @@ def try_submapped(X: np.ndarray):
     if done is None:
         return None
     P, quads = done
-    bound = corner_bound(X, np.flatnonzero(_interior_angles(X) < np.pi - CORNER_TURN))
+    bound = corner_bound(X, np.flatnonzero(interior_angles(X) < np.pi - CORNER_TURN))
     if corner_jacobians(P, quads).min() < bound:
         return None
     return P, quads

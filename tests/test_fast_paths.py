@@ -140,7 +140,27 @@ def test_variants_run_only_when_the_first_mesh_is_poor(monkeypatch):
     cadquad.mesh(good, size=0.3)
     assert len(calls) == 1
     calls.clear()
-    cadquad.mesh(good, size=0.3, retry_quality=1.01)  # every variant
+    cadquad.mesh(good, size=0.3, retry_quality=1.01, retry_margin=np.inf)  # every variant
+    assert len(calls) == 4
+
+
+def test_no_variants_for_a_face_already_as_good_as_its_corners_allow(monkeypatch):
+    calls = []
+    real = face_mod._pipeline
+
+    def counting(*args, **kw):
+        calls.append(1)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(face_mod, "_pipeline", counting)
+    # a plate with a hole: its 90° corners bound a mesh at 0.6, and its first mesh is
+    # better than that by more than the margin; below 0.75 it would retry before
+    plate = box(0, 0, 2, 1).difference(Point(0.7, 0.5).buffer(0.2))
+    m = cadquad.mesh(plate, size=0.07)
+    assert 0.7 <= m.quality().sj_min < 0.75
+    assert len(calls) == 1
+    calls.clear()
+    cadquad.mesh(plate, size=0.07, retry_margin=np.inf)
     assert len(calls) == 4
 
 
