@@ -1192,14 +1192,23 @@ class _Discretization:
             n = n + np.where(toggles, step, 0)
         return n
 
-    def place(self, n, eids):
+    def place(self, n, eids, on_error=None):
+        """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
+        an edge OCCT could not place nodes on (``errors="skip"``), instead of raising."""
         self.n = np.asarray(n, dtype=np.int64)
         for eid in eids:
             edge = self.model.edges[eid]
             if edge.nodes is not None:
                 self.orphans += len(edge.nodes) - 2
             edge.n = int(self.n[self.col[eid]])
-            _place_edge(edge, *self.curves[eid], self.model)
+            try:
+                _place_edge(edge, *self.curves[eid], self.model)
+            except CADError as exc:
+                if on_error is None:
+                    raise
+                on_error(eid, exc)
+                edge.nodes = None
+                continue
             inner = np.arange(self.next_id, self.next_id + edge.n - 1)
             self.next_id += edge.n - 1
             edge.nodes = np.concatenate(
@@ -1232,33 +1241,47 @@ class _Discretization:
 # --------------------------------------------------------------------------------------
 # the element-count guard
 # --------------------------------------------------------------------------------------
-def _estimate_elements(model: _Model, sf: SizeFunction) -> float:
-    """Estimated number of quads: integral of dA / h^2 over the planar faces."""
+def _estimate_elements(model: _Model, sf: SizeFunction, errors: str = "raise") -> float:
+    """Estimated number of quads: integral of dA / h^2 over the planar faces.
+
+    With ``errors="skip"`` a face OCCT cannot sample is counted at the size at its
+    frame's origin (the estimate is a guard; meshing that face reports its own failure).
+    """
     if sf.constant is not None:
         return sum(f.area for f in model.faces.values()) / sf.constant**2
     total = 0.0
     for face in model.faces.values():
-        with _kernel_guard("sampling it for the element estimate", f"face {face.fid}"):
-            umin, umax, vmin, vmax = BRepTools.UVBounds_s(face.shape)
-            g = (np.arange(_GUARD_GRID) + 0.5) / _GUARD_GRID
-            uu, vv = np.meshgrid(umin + g * (umax - umin), vmin + g * (vmax - vmin))
-            uu, vv = uu.ravel(), vv.ravel()
-            classifier = BRepTopAdaptor_FClass2d(face.shape, 1e-9)
-            inside = np.array(
-                [
-                    classifier.Perform(gp_Pnt2d(float(a), float(b))) in (TopAbs_IN, TopAbs_ON)
-                    for a, b in zip(uu, vv)
-                ]
-            )
-            if not inside.any():
-                inside[:] = True
-            surf = BRepAdaptor_Surface(face.shape)
-            pts = np.array(
-                [_vec(surf.Value(float(a), float(b))) for a, b in zip(uu[inside], vv[inside])]
-            )
+        try:
+            pts = _estimate_points(face)
+        except CADError:
+            if errors == "raise":
+                raise
+            pts = face.origin[None, :]
         h = _model_sizes(sf, pts)
         total += face.area * float(np.mean(1.0 / h**2))
     return total
+
+
+def _estimate_points(face: _Face) -> np.ndarray:
+    """Model-space points of a grid over the face's parameter box, those on the face."""
+    with _kernel_guard("sampling it for the element estimate", f"face {face.fid}"):
+        umin, umax, vmin, vmax = BRepTools.UVBounds_s(face.shape)
+        g = (np.arange(_GUARD_GRID) + 0.5) / _GUARD_GRID
+        uu, vv = np.meshgrid(umin + g * (umax - umin), vmin + g * (vmax - vmin))
+        uu, vv = uu.ravel(), vv.ravel()
+        classifier = BRepTopAdaptor_FClass2d(face.shape, 1e-9)
+        inside = np.array(
+            [
+                classifier.Perform(gp_Pnt2d(float(a), float(b))) in (TopAbs_IN, TopAbs_ON)
+                for a, b in zip(uu, vv)
+            ]
+        )
+        if not inside.any():
+            inside[:] = True
+        surf = BRepAdaptor_Surface(face.shape)
+        return np.array(
+            [_vec(surf.Value(float(a), float(b))) for a, b in zip(uu[inside], vv[inside])]
+        )
 
 
 # --------------------------------------------------------------------------------------
@@ -1346,7 +1369,7 @@ def mesh_shape(
     model.classify(errors)
 
     if max_elements is not None:
-        est = _estimate_elements(model, sf)
+        est = _estimate_elements(model, sf, errors)
         if est > max_elements:
             raise TooManyElementsError(
                 f"about {est:.3g} quads estimated on {len(model.faces)} planar face(s), "
@@ -1393,7 +1416,14 @@ def mesh_shape(
     # edges far shorter than it (issue 17) and around the vertices of sliver faces
     disc = _Discretization(model, eids, curves, mins, sf, user_size)
     disc.cap_short_edges()
-    disc.place(disc.counts(), eids)
+
+    def edge_failed(eid, exc):
+        for fid in [f for f, face in model.faces.items() if _uses_edge(face, eid)]:
+            fail(fid, exc)
+
+    disc.place(disc.counts(), eids, on_error=edge_failed if errors == "skip" else None)
+    if not model.faces:
+        raise CADError(f"no face could be meshed: {failed}")
 
     # repair rounds mesh with the compiled kernels (bit-identical to the numpy
     # reference, which small faces use to spare a process loading numba): a face
@@ -1566,7 +1596,7 @@ def mesh_shape(
     boundary = np.zeros(len(points), dtype=bool)
     boundary[:n_boundary] = True
     quads = np.concatenate(all_quads)
-    edge_nodes = {e: model.edges[e].nodes for e in eids}
+    edge_nodes = {e: model.edges[e].nodes for e in eids if model.edges[e].nodes is not None}
     vertex_nodes = {v: vertex_nodes[v] for v in vids}
     if failed or disc.orphans:
         # faces that failed after their edges were placed, and edges re-placed by
@@ -1640,67 +1670,69 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
     written: dict[int, int] = {}
     differ = []
     for fid in sorted(mesh.faces):
-        fm = mesh.faces[fid]
-        face = TopoDS.Face(fmap.FindKey(fid))
-        key = tmap.Add(face.Located(TopLoc_Location()))
-        if key in written:
-            # OCCT stores one triangulation per kernel face: the copies show the first
-            rep = mesh.faces[written[key]]
-            m = _relative_transform(TopoDS.Face(fmap.FindKey(rep.face_id)), face)
-            moved = points[rep.nodes] @ m[:, :3].T + m[:, 3]
-            if _match(moved, points[fm.nodes], _tol(points)) is None:
-                differ.append((fid, rep.face_id))
-            continue
-        written[key] = fid
-        loc = face.Location()
-        trsf = loc.Transformation().Inverted() if not loc.IsIdentity() else None
-        tris = np.concatenate([fm.quads[:, [0, 1, 2]], fm.quads[:, [0, 2, 3]]])
-        if face.Orientation() == _REVERSED:
-            # stored triangles follow the surface normal; consumers flip reversed faces
-            tris = tris[:, [0, 2, 1]]
-        frame = _plane_frame(face)[0]
-        has_uv = frame is not None and frame[5]
-        tri = Poly_Triangulation(len(fm.nodes), len(tris), has_uv)
-        for k, g in enumerate(fm.nodes, start=1):
-            p = gp_Pnt(*map(float, points[g]))
-            if trsf is not None:
-                p = p.Transformed(trsf)
-            tri.SetNode(k, p)
-        if has_uv:
-            # our v is minus the surface's v on reversed / left-handed frames
-            sign = -1.0 if frame[4] else 1.0
-            d = points[fm.nodes] - frame[0]
-            uu, vv = d @ frame[1], sign * (d @ frame[2])
-            for k in range(len(fm.nodes)):
-                tri.SetUVNode(k + 1, gp_Pnt2d(float(uu[k]), float(vv[k])))
-        for k, (a, b, c) in enumerate(tris.tolist(), start=1):
-            tri.SetTriangle(k, Poly_Triangle(a + 1, b + 1, c + 1))
-        tri.Deflection(0.0)
-        builder.UpdateFace(face, tri)
-        if not edges:
-            continue
-        local = {int(g): k + 1 for k, g in enumerate(fm.nodes)}
-        done = set()
-        from OCP.TopExp import TopExp_Explorer
+        with _kernel_guard("writing its triangulation", f"face {fid}"):
+            fm = mesh.faces[fid]
+            face = TopoDS.Face(fmap.FindKey(fid))
+            key = tmap.Add(face.Located(TopLoc_Location()))
+            if key in written:
+                # OCCT stores one triangulation per kernel face: the copies show the first
+                rep = mesh.faces[written[key]]
+                m = _relative_transform(TopoDS.Face(fmap.FindKey(rep.face_id)), face)
+                moved = points[rep.nodes] @ m[:, :3].T + m[:, 3]
+                if _match(moved, points[fm.nodes], _tol(points)) is None:
+                    differ.append((fid, rep.face_id))
+                continue
+            written[key] = fid
+            loc = face.Location()
+            trsf = loc.Transformation().Inverted() if not loc.IsIdentity() else None
+            tris = np.concatenate([fm.quads[:, [0, 1, 2]], fm.quads[:, [0, 2, 3]]])
+            if face.Orientation() == _REVERSED:
+                # stored triangles follow the surface normal; consumers flip reversed faces
+                tris = tris[:, [0, 2, 1]]
+            frame = _plane_frame(face)[0]
+            _check_on_face(fid, face, frame, points[fm.nodes], points)
+            has_uv = frame is not None and frame[5]
+            tri = Poly_Triangulation(len(fm.nodes), len(tris), has_uv)
+            for k, g in enumerate(fm.nodes, start=1):
+                p = gp_Pnt(*map(float, points[g]))
+                if trsf is not None:
+                    p = p.Transformed(trsf)
+                tri.SetNode(k, p)
+            if has_uv:
+                # our v is minus the surface's v on reversed / left-handed frames
+                sign = -1.0 if frame[4] else 1.0
+                d = points[fm.nodes] - frame[0]
+                uu, vv = d @ frame[1], sign * (d @ frame[2])
+                for k in range(len(fm.nodes)):
+                    tri.SetUVNode(k + 1, gp_Pnt2d(float(uu[k]), float(vv[k])))
+            for k, (a, b, c) in enumerate(tris.tolist(), start=1):
+                tri.SetTriangle(k, Poly_Triangle(a + 1, b + 1, c + 1))
+            tri.Deflection(0.0)
+            builder.UpdateFace(face, tri)
+            if not edges:
+                continue
+            local = {int(g): k + 1 for k, g in enumerate(fm.nodes)}
+            done = set()
+            from OCP.TopExp import TopExp_Explorer
 
-        exp = TopExp_Explorer(face, _EDGE)
-        while exp.More():
-            e = TopoDS.Edge(exp.Current())
-            exp.Next()
-            eid = emap.FindIndex(e)
-            if eid in done or eid not in mesh.edge_nodes:
-                continue
-            done.add(eid)
-            nodes = mesh.edge_nodes[eid]
-            if not all(int(g) in local for g in nodes):
-                continue
-            params = _edge_params(fm, eid, nodes, *BRep_Tool.Range_s(e))
-            arr_n = TColStd_Array1OfInteger(1, len(nodes))
-            arr_p = TColStd_Array1OfReal(1, len(nodes))
-            for k, g in enumerate(nodes, start=1):
-                arr_n.SetValue(k, local[int(g)])
-                arr_p.SetValue(k, float(params[k - 1]))
-            builder.UpdateEdge(e, Poly_PolygonOnTriangulation(arr_n, arr_p), tri, loc)
+            exp = TopExp_Explorer(face, _EDGE)
+            while exp.More():
+                e = TopoDS.Edge(exp.Current())
+                exp.Next()
+                eid = emap.FindIndex(e)
+                if eid in done or eid not in mesh.edge_nodes:
+                    continue
+                done.add(eid)
+                nodes = mesh.edge_nodes[eid]
+                if not all(int(g) in local for g in nodes):
+                    continue
+                params = _edge_params(fm, eid, nodes, *BRep_Tool.Range_s(e))
+                arr_n = TColStd_Array1OfInteger(1, len(nodes))
+                arr_p = TColStd_Array1OfReal(1, len(nodes))
+                for k, g in enumerate(nodes, start=1):
+                    arr_n.SetValue(k, local[int(g)])
+                    arr_p.SetValue(k, float(params[k - 1]))
+                builder.UpdateEdge(e, Poly_PolygonOnTriangulation(arr_n, arr_p), tri, loc)
     if differ:
         pairs = ", ".join(f"face {a} shows face {b}'s mesh" for a, b in differ)
         warn(
@@ -1708,6 +1740,29 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
             f"and their meshes differ: {pairs}"
         )
     return shape
+
+
+def _check_on_face(fid: int, face, frame, nodes: np.ndarray, points: np.ndarray) -> None:
+    """Raise if a face's mesh nodes are not on that face: the mesh came from another shape."""
+    scale = float(np.ptp(points, axis=0).max()) if len(points) else 1.0
+    tol = 1e-6 * scale + _tol(points)
+    why = None
+    if frame is None:
+        why = "is not planar here"
+    else:
+        off = float(np.abs((nodes - frame[0]) @ frame[3]).max()) if len(nodes) else 0.0
+        box = Bnd_Box()
+        BRepBndLib.Add_s(face, box)
+        lo, hi = _vec(box.CornerMin()), _vec(box.CornerMax())
+        outside = ((nodes < lo - tol) | (nodes > hi + tol)).any(1)
+        if off > tol:
+            why = f"has the mesh's nodes up to {off:.3g} off its plane"
+        elif outside.any():
+            why = f"does not contain {int(outside.sum())} of the mesh's {len(nodes)} nodes"
+    if why is not None:
+        raise CADError(
+            f"face {fid} of the shape {why}: attach the mesh to the shape it was made from"
+        )
 
 
 def _edge_params(fm: FaceMesh, eid: int, nodes, u_first: float, u_last: float) -> np.ndarray:

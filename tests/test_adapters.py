@@ -449,6 +449,35 @@ def test_errors_skip_lists_the_face_and_meshes_the_rest():
     _check_face_invariants(m)
 
 
+def test_errors_skip_survives_kernel_failures_in_the_estimate_and_the_nodes(monkeypatch):
+    """OCCT failing on one edge's nodes, or on a face's estimate, fails only those faces."""
+    part = bd.Box(3, 2, 1)  # six faces; each edge is shared by two
+    real = ocp._place_edge
+
+    def place(edge, *args):
+        if edge.eid == 1:
+            raise cadquad.CADError("edge 1: OCCT failed placing its nodes (Standard_Failure)")
+        return real(edge, *args)
+
+    monkeypatch.setattr(ocp, "_place_edge", place)
+    with pytest.raises(cadquad.CADError, match="edge 1"):
+        ocp.mesh_shape(part, 0.25)
+    m = ocp.mesh_shape(part, 0.25, errors="skip")
+    assert len(m.failed_faces) == 2 and all("edge 1" in r for r in m.failed_faces.values())
+    assert len(m.faces) == 4 and 1 not in m.edge_nodes
+    _check_face_invariants(m)
+    monkeypatch.undo()
+
+    def no_estimate(face):
+        raise cadquad.CADError(f"face {face.fid}: OCCT failed sampling it (Standard_Failure)")
+
+    monkeypatch.setattr(ocp, "_estimate_points", no_estimate)
+    with pytest.raises(cadquad.CADError, match="face 1"):
+        ocp.mesh_shape(part, lambda p: np.full(len(p), 0.25))
+    m = ocp.mesh_shape(part, lambda p: np.full(len(p), 0.25), errors="skip")
+    assert len(m.faces) == 6 and not m.failed_faces
+
+
 # -- parallel faces -------------------------------------------------------------------
 def test_parallel_results_equal_serial():
     part = _pockets()
@@ -531,6 +560,12 @@ def test_attach_needs_the_shape_object():
         ocp.attach("part.step", m)
     with pytest.raises(cadquad.CADError, match="the shape has 1 faces"):
         ocp.attach(bd.Rectangle(1, 1), m)
+    # as many faces, other geometry: refused, not a triangulation off the face
+    with pytest.raises(cadquad.CADError, match="face 1 of the shape .*made from"):
+        ocp.attach(bd.Box(2, 2, 2), m)
+    with pytest.raises(cadquad.CADError, match="off its plane|does not contain"):
+        ocp.attach(bd.Box(1, 1, 1).moved(bd.Location((0.3, 0, 0))), m)
+    ocp.attach(bd.Box(1, 1, 1), m)  # the same part, made again: fine
 
 
 def test_planar_bspline_face_is_meshed():
