@@ -53,6 +53,7 @@ _PUBLIC = (
     "swap_pass",
     "lookahead",
     "glide",
+    "segments_blocked",
 )
 
 

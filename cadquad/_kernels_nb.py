@@ -1584,6 +1584,49 @@ def _grow_int(a, need):
 
 
 @nb.njit(cache=True)
+def segments_blocked(P, Q, pid, qid, A, B, aid, bid):
+    """Reference: ``_split._segments_blocked``, the same tests per pair, with an early exit.
+
+    A segment stops at the first edge that blocks it, so the many candidate
+    bridges that cross other holes cost a few edges each, not all of them.
+    """
+    K = P.shape[0]
+    E = A.shape[0]
+    out = np.zeros(K, dtype=np.bool_)
+    for k in range(K):
+        d0 = Q[k, 0] - P[k, 0]
+        d1 = Q[k, 1] - P[k, 1]
+        L2 = d0 * d0 + d1 * d1
+        tol = 1e-12 * L2
+        rt = np.sqrt(tol) * np.sqrt(L2)
+        for e in range(E):
+            ax = A[e, 0] - P[k, 0]
+            ay = A[e, 1] - P[k, 1]
+            o1 = d0 * ay - d1 * ax
+            a_shared = aid[e] == pid[k] or aid[e] == qid[k]
+            if not a_shared and abs(o1) <= rt and L2 > 0:
+                ta = (ax * d0 + ay * d1) / L2
+                if ta > 1e-9 and ta < 1 - 1e-9:
+                    out[k] = True
+                    break
+            if a_shared or bid[e] == pid[k] or bid[e] == qid[k]:
+                continue
+            bx = B[e, 0] - P[k, 0]
+            by = B[e, 1] - P[k, 1]
+            o2 = d0 * by - d1 * bx
+            if not ((o1 > tol and o2 < -tol) or (o1 < -tol and o2 > tol)):
+                continue
+            e0 = B[e, 0] - A[e, 0]
+            e1 = B[e, 1] - A[e, 1]
+            o3 = e0 * (P[k, 1] - A[e, 1]) - e1 * (P[k, 0] - A[e, 0])
+            o4 = e0 * (Q[k, 1] - A[e, 1]) - e1 * (Q[k, 0] - A[e, 0])
+            if (o3 > 0 and o4 < 0) or (o3 < 0 and o4 > 0):
+                out[k] = True
+                break
+    return out
+
+
+@nb.njit(cache=True)
 def _point_in_loop(px, py, X):
     """Reference: ``_geom2d.point_in_loop`` (even-odd ray test)."""
     K = X.shape[0]

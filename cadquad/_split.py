@@ -53,6 +53,27 @@ TWO_PI = 2.0 * np.pi
 #: fixed boundary nodes may not end as quad corners flatter than π minus this
 FLAT_ANGLE_GUARD = float(np.deg2rad(30.0))
 _BLOCK = 400_000  # candidate pairs scored per numpy pass (bounds memory)
+#: score every hole against the whole merged loop every round (the definition the
+#: incremental update of ``_Splitter.merge_holes`` reproduces; for its test)
+_REFRESH_EVERY_ROUND = False
+
+
+@dataclass
+class _Scored:
+    """Eq. (1) of bridges from some merged positions (rows) to a hole's nodes."""
+
+    obj: np.ndarray
+    strict: np.ndarray
+    loose: np.ndarray
+
+
+@dataclass
+class _BridgeState:
+    """A hole's best visible bridge ``(obj, merged position, hole node)`` and its number
+    of strict pairs (a lower bound after joins it did not look at: still > 0 when so)."""
+
+    best: tuple | None
+    n_strict: int
 
 
 @dataclass(frozen=True)
@@ -271,6 +292,7 @@ class _Splitter:
         self.nodes = nodes
         self.size = size
         self.lattice = lattice
+        self._lchar = None  # eq. (4)'s length scale while holes are joined
         self.opt = options
         self.kernels = kernels
         w = options.weights
@@ -312,23 +334,77 @@ class _Splitter:
 
     # -- bridges between loops (return segments, §2.3) ------------------------
     def merge_holes(self, loops: list[np.ndarray]) -> np.ndarray:
+        """Join the holes to the outer loop one at a time by their best bridge.
+
+        Each round joins the hole whose best visible bridge (eq. 1 over node
+        pairs, §2.3) is the best of all. A join changes the merged loop only
+        around the bridge: the two ends' angles, the new nodes, the joined
+        hole's nodes (now candidates for the others) and two more blocking
+        edges. So each remaining hole keeps its best bridge and is only
+        scored against the changed stretch of the loop; it is re-scored
+        whole only when its bridge ended at the changed end, is crossed by
+        the new bridge, or its strict/loose angle mode flips. The result is
+        the one of scoring every hole afresh every round
+        (``_REFRESH_EVERY_ROUND``, for the test), at a cost linear in the
+        holes instead of cubic (a plate with 100 holes: 78 s before).
+        """
         merged = loops[0]
         holes = list(loops[1:])
+        if not holes:
+            return merged
+        self._lchar = None
+        ea, eb = self._edges(merged, holes)
+        frame = self._merged_frame(merged)
+        states = [self._bridge_state(merged, frame, hole, (ea, eb)) for hole in holes]
         while holes:
             best = None
-            edges = self._edges(merged, holes)
-            for hi, hole in enumerate(holes):
-                cand = self._best_bridge(merged, hole, edges)
-                if cand is not None and (best is None or cand[0] < best[0]):
-                    best = (cand[0], hi, cand[1], cand[2])
+            for hi, st in enumerate(states):
+                if st.best is not None and (best is None or st.best[0] < best[0]):
+                    best = (st.best[0], hi)
             if best is None:
                 raise MeshingError(
                     "could not join a hole to the outer boundary: no visible line between them"
                 )
-            _, hi, ia, ib = best
-            hole = holes.pop(hi)
-            merged = self._join(merged, hole, ia, ib)
+            hi = best[1]
+            hole, st = holes.pop(hi), states.pop(hi)
+            _, ia, ib = st.best
+            # the stretch that changes: node a, the bridge (on the segment a-b) and
+            # the joined hole; holes whose every pair with it scores worse than
+            # their bridge need not look at it (``_far``)
+            xy = self.nodes.xy
+            pts = np.vstack([xy[hole], xy[merged[ia]][None, :]])
+            rbox = (pts.min(0), pts.max(0))
+            # node a may already be on the loop twice (a bridge node): its degree
+            # grows, so every position it holds is scored anew
+            stale = np.flatnonzero(merged == merged[ia])
+            far = [self._far(s_, h, rbox) for s_, h in zip(states, holes)]
+            old_a = [None if f else _Scored(*self._score_rows(merged, frame, stale, h))
+                     for f, h in zip(far, holes)]  # fmt: skip
+            merged, bridge = self._join(merged, hole, ia, ib)
+            a_new = np.concatenate([[merged[ia]], bridge, [hole[ib]]])
+            ea = np.concatenate([ea, a_new[:-1]])
+            eb = np.concatenate([eb, a_new[1:]])
+            frame = self._merged_frame(merged)
+            if _REFRESH_EVERY_ROUND:
+                states = [self._bridge_state(merged, frame, h, (ea, eb)) for h in holes]
+                continue
+            # the stretch [a, bridge, hole cycle (its first node twice), bridge back, a]
+            # replaced position ia: later positions moved by `grown`
+            grown = 2 + 2 * len(bridge) + len(hole)
+            others = stale[stale != ia]
+            moved = np.where(others > ia, others + grown, others)
+            rows = np.union1d(np.arange(ia, ia + grown + 1), moved)
+            seg = (a_new[:-1], a_new[1:])
+            for k, h in enumerate(holes):
+                states[k] = self._updated_state(
+                    states[k], merged, frame, h, (ea, eb), seg, (ia, stale), grown, rows, old_a[k]
+                )
         return merged
+
+    def _blocked(self, *args):
+        if self.kernels is not None:
+            return self.kernels.segments_blocked(*args)
+        return _segments_blocked(*args)
 
     def _edges(self, merged, holes):
         loops = [merged] + holes
@@ -336,60 +412,143 @@ class _Splitter:
         b = np.concatenate([np.roll(lp, -1) for lp in loops])
         return a, b
 
-    def _best_bridge(self, merged, hole, edges):
+    def _merged_frame(self, merged):
+        """Per position of the merged loop: edge vectors, angle and eq. (6) node score."""
+        X = self.nodes.xy[merged]
+        nx, _, th = _loop_frame(X)
+        sc = node_score(th, self.nodes.fixed[merged], self.nodes.degree[merged] + 1)
+        return nx, th, sc
+
+    def _score_rows(self, merged, frame, rows, hole):
+        """Eq. (1) of the bridges from merged positions ``rows`` to every node of ``hole``.
+
+        Returns ``(obj, strict, loose)``, each (len(rows), len(hole)): the
+        objective, and whether every angle of the split clears the minimum
+        line angle (strict) or is merely positive (loose).
+        """
         xy = self.nodes.xy
-        Xa, Xb = xy[merged], xy[hole]
-        nxa, pva, tha = _loop_frame(Xa)
-        nxb, pvb, thb = _loop_frame(Xb)
-        na, nb = len(merged), len(hole)
-        allx = np.concatenate([Xa, Xb])
-        lchar = float(np.hypot(*(allx.max(0) - allx.min(0))))
+        nxa, tha, sca = frame
+        Xa, Xb = xy[merged[rows]], xy[hole]
+        nxb, _, thb = _loop_frame(Xb)
+        sc_b = node_score(thb, self.nodes.fixed[hole], self.nodes.degree[hole] + 1)
+        lchar = self._lchar
         w = self.opt.weights
         m = self.opt.min_line_angle
-        sc_a = node_score(tha, self.nodes.fixed[merged], self.nodes.degree[merged] + 1)
-        sc_b = node_score(thb, self.nodes.fixed[hole], self.nodes.degree[hole] + 1)
-        # scored in blocks of rows: only the objective and two flags per pair are kept
+        na, nb = len(rows), len(hole)
         obj = np.empty(na * nb)
         strict = np.zeros(na * nb, dtype=bool)
         loose = np.zeros(na * nb, dtype=bool)
-        rows = max(1, _BLOCK // max(nb, 1))
+        # scored in blocks of rows: only the objective and two flags per pair are kept
+        step = max(1, _BLOCK // max(nb, 1))
         jj = np.arange(nb)
-        for r0 in range(0, na, rows):
-            ii = np.arange(r0, min(na, r0 + rows))
+        for r0 in range(0, na, step):
+            ii = np.arange(r0, min(na, r0 + step))
             I = np.repeat(ii, nb)
             J = np.tile(jj, len(ii))
+            R = rows[I]
             d = Xb[J] - Xa[I]
             L = np.hypot(d[:, 0], d[:, 1])
-            a1 = _ccw_angle(nxa[I, 0], nxa[I, 1], d[:, 0], d[:, 1])
+            a1 = _ccw_angle(nxa[R, 0], nxa[R, 1], d[:, 0], d[:, 1])
             a3 = _ccw_angle(nxb[J, 0], nxb[J, 1], -d[:, 0], -d[:, 1])
-            a2 = tha[I] - a1
+            a2 = tha[R] - a1
             a4 = thb[J] - a3
             sl = slice(r0 * nb, r0 * nb + len(I))
             strict[sl] = (a1 > m) & (a2 > m) & (a3 > m) & (a4 > m) & (L > 0)
             loose[sl] = (a1 > 0) & (a2 > 0) & (a3 > 0) & (a4 > 0) & (L > 0)
             obj[sl] = (
                 w.angle * splitting_angle(a1, a2, a3, a4)
-                + w.structure * structuring_index(sc_a[I], sc_b[J])
+                + w.structure * structuring_index(sca[R], sc_b[J])
                 + w.length * length_ratio(L, lchar)
             )
-        ok = strict if strict.any() else loose
-        obj = np.where(ok, obj, np.inf)
-        I = np.repeat(np.arange(na), nb)
-        J = np.tile(jj, na)
+        return obj.reshape(na, nb), strict.reshape(na, nb), loose.reshape(na, nb)
+
+    def _first_visible(self, merged, rows, hole, scored, strict_mode, edges):
+        """``(obj, position, j)`` of the best pair not crossing ``edges``, or None.
+
+        Pairs are ranked by objective, then by merged position and hole node
+        (the order of a stable sort of the row-major table).
+        """
+        obj = np.where(scored.strict if strict_mode else scored.loose, scored.obj, np.inf).ravel()
+        nb = len(hole)
         order = np.argsort(obj, kind="stable")
+        xy = self.nodes.xy
         ea, eb = edges
         for start in range(0, len(order), 64):
             blk = order[start : start + 64]
             blk = blk[np.isfinite(obj[blk])]
             if not len(blk):
                 return None
-            pid, qid = merged[I[blk]], hole[J[blk]]
-            blocked = _segments_blocked(xy[pid], xy[qid], pid, qid, xy[ea], xy[eb], ea, eb)
+            pid, qid = merged[rows[blk // nb]], hole[blk % nb]
+            blocked = self._blocked(xy[pid], xy[qid], pid, qid, xy[ea], xy[eb], ea, eb)
             free = np.flatnonzero(~blocked)
             if len(free):
                 k = blk[free[0]]
-                return float(obj[k]), int(I[k]), int(J[k])
+                return float(obj[k]), int(rows[k // nb]), int(k % nb)
         return None
+
+    def _bridge_state(self, merged, frame, hole, edges) -> _BridgeState:
+        """A hole's best bridge to the whole merged loop, and its count of strict pairs."""
+        if self._lchar is None:
+            # eq. (4)'s length scale: the outer loop's box, which holds every other node
+            allx = self.nodes.xy[merged]
+            self._lchar = float(np.hypot(*(allx.max(0) - allx.min(0))))
+        rows = np.arange(len(merged))
+        sc = _Scored(*self._score_rows(merged, frame, rows, hole))
+        n_strict = int(sc.strict.sum())
+        return _BridgeState(self._first_visible(merged, rows, hole, sc, n_strict > 0, edges),
+                            n_strict)  # fmt: skip
+
+    def _far(self, st: _BridgeState, hole, rbox) -> bool:
+        """Whether no pair of ``hole`` with the box ``rbox`` can score as well as its bridge.
+
+        Eq. (1)'s terms are non-negative and the structuring index is at least
+        0.04 (Table 1's scores are at least 4), so a pair of length ``L``
+        scores at least ``0.04 w_structure + w_length L / l_char``. A hole in
+        strict mode with more strict pairs than two stale rows (node a's
+        positions) can hold stays in it.
+        """
+        w = self.opt.weights
+        if st.best is None or st.n_strict <= 2 * len(hole) or min(w.structure, w.length) < 0:
+            return False
+        X = self.nodes.xy[hole]
+        gap = np.maximum(np.maximum(rbox[0] - X.max(0), X.min(0) - rbox[1]), 0.0)
+        floor = 0.04 * w.structure + w.length * float(np.hypot(*gap)) / self._lchar
+        return floor > st.best[0] + 1e-12
+
+    def _updated_state(self, st, merged, frame, hole, edges, seg, at, grown, rows, old_a):
+        """``st`` after a join at merged position ``ia``; ``at = (ia, stale)``.
+
+        ``stale``: the old positions of node ``a`` (its degree changed), now
+        among ``rows``, the positions to score anew. ``old_a``: the old scores
+        of ``stale``, or None for a far hole (``_far``), which keeps its bridge
+        and a lower bound of its strict pairs (each stale row held at most one
+        per hole node).
+        """
+        ia, stale = at
+        best = st.best
+        if best is not None and best[1] in stale:
+            return self._bridge_state(merged, frame, hole, edges)
+        if best is not None:
+            pos = best[1] + grown if best[1] > ia else best[1]
+            best = (best[0], pos, best[2])
+            xy = self.nodes.xy
+            p, q = np.array([merged[pos]]), np.array([hole[best[2]]])
+            sa, sb = seg
+            if self._blocked(xy[p], xy[q], p, q, xy[sa], xy[sb], sa, sb)[0]:
+                return self._bridge_state(merged, frame, hole, edges)
+        if old_a is None:
+            lower = st.n_strict - len(stale) * len(hole)
+            if lower <= 0:  # the mode must stay known: count again
+                return self._bridge_state(merged, frame, hole, edges)
+            return _BridgeState(best, lower)
+        new = _Scored(*self._score_rows(merged, frame, rows, hole))
+        n_strict = st.n_strict - int(old_a.strict.sum()) + int(new.strict.sum())
+        if (n_strict > 0) != (st.n_strict > 0):
+            return self._bridge_state(merged, frame, hole, edges)
+        cand = self._first_visible(merged, rows, hole, new, n_strict > 0, edges)
+        if cand is not None and (best is None or cand < best):
+            best = cand
+        return _BridgeState(best, n_strict)
 
     def _join(self, merged, hole, ia, ib):
         nodes = self.nodes
@@ -402,7 +561,8 @@ class _Splitter:
         nodes.degree[a] += 1
         nodes.degree[b] += 1
         hole_cycle = np.concatenate([hole[ib:], hole[: ib + 1]])
-        return np.concatenate([merged[: ia + 1], new, hole_cycle, new[::-1], merged[ia:]])
+        merged = np.concatenate([merged[: ia + 1], new, hole_cycle, new[::-1], merged[ia:]])
+        return merged, new
 
     # -- the recursion --------------------------------------------------------
     def run(self, loop: np.ndarray):

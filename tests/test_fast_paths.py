@@ -301,3 +301,37 @@ def test_a_field_finer_inside_than_on_the_boundary_is_not_mapped():
     centre = np.hypot(mid[:, 0] - 0.5, mid[:, 1] - 0.5) < 0.1
     edge = np.hypot(*(P[Q[:, 1]] - P[Q[:, 0]])[:, :2].T)
     assert edge[centre].mean() < 0.5 * edge[~centre].mean()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_incremental_hole_joins_equal_scoring_every_hole_every_round(seed, monkeypatch):
+    """merge_holes keeps each hole's bridge between joins: the same loop as re-scoring all."""
+    from shapely.ops import unary_union
+
+    import cadquad._split as split_mod
+
+    rng = np.random.default_rng(seed)
+    if seed == 0:  # a perforated plate: ties everywhere, bridges end at bridge nodes
+        centres = np.array([(x, y) for x in (0.2, 0.5, 0.8) for y in (0.2, 0.5, 0.8)])
+        radii = np.full(9, 0.08)
+    else:
+        centres, radii = rng.uniform(0.12, 0.88, (9, 2)), rng.uniform(0.02, 0.06, 9)
+    holes = unary_union([Point(*c).buffer(r, quad_segs=3) for c, r in zip(centres, radii)])
+    plate = box(0, 0, 1, 1).difference(holes)
+    seen = {}
+    real = split_mod._Splitter.merge_holes
+
+    def record(self, loops):
+        merged = real(self, loops)
+        seen.setdefault(split_mod._REFRESH_EVERY_ROUND, []).append(merged.copy())
+        return merged
+
+    monkeypatch.setattr(split_mod._Splitter, "merge_holes", record)
+    a = cadquad.mesh(plate, 0.03, retry_margin=0.0)
+    monkeypatch.setattr(split_mod, "_REFRESH_EVERY_ROUND", True)
+    b = cadquad.mesh(plate, 0.03, retry_margin=0.0)
+    assert len(seen[False]) == len(seen[True]) >= 1
+    for x, y in zip(seen[False], seen[True]):
+        np.testing.assert_array_equal(x, y)
+    np.testing.assert_array_equal(a.quads, b.quads)
+    assert len(plate.interiors) >= 4

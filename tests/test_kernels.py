@@ -278,3 +278,21 @@ def test_smoothing_derivatives_are_those_of_the_energy(delta):
         gm = _local_newton(x - e_, pn, po, pp, h2, 0.5, delta)[0][g]
         np.testing.assert_allclose(hh, (gp - gm) / (2 * st), rtol=1e-5)
     assert (hxx > 0).all() and (hxx * hyy - hxy**2 > 0).all()  # convex near a good quad
+
+
+def test_segments_blocked_kernel_matches_reference():
+    from cadquad._split import _segments_blocked
+
+    kernels = pytest.importorskip("cadquad._kernels_nb")
+    rng = np.random.default_rng(11)
+    pts = rng.uniform(0, 1, (60, 2))
+    pts[50:] = pts[:10] * 0.5 + pts[10:20] * 0.5  # points on other segments: touching cases
+    ids = np.arange(60)
+    ea, eb = rng.integers(0, 60, 80), rng.integers(0, 60, 80)
+    pid = rng.integers(0, 60, 300)
+    qid = (pid + rng.integers(1, 60, 300)) % 60  # no zero-length candidate
+    args = (pts[pid], pts[qid], pid, qid, pts[ea], pts[eb], ids[ea], ids[eb])
+    a = _segments_blocked(*args)
+    b = kernels.segments_blocked(*args)
+    np.testing.assert_array_equal(a, b)
+    assert a.any() and not a.all()
