@@ -738,6 +738,36 @@ def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
     edge.params, edge.points = params, pts
 
 
+class _EdgeMidpoints:
+    """``QuadMesh.curve_midpoints`` of CAD input: points on the CAD edges (second order).
+
+    ``edges[eid] = (TopoDS_Edge, params)``, the edge and the curve parameter
+    of each of its nodes. The point midway by arc length between nodes ``k``
+    and ``k + 1`` is on the edge's own curve: at the mean parameter on lines
+    and circles (arc length is linear in it there), found by
+    ``GCPnts_AbscissaPoint`` on the others (ellipses, B-splines).
+    """
+
+    def __init__(self, edges):
+        self.edges = edges
+
+    def __call__(self, eid, k) -> np.ndarray:
+        shape, params = self.edges[int(eid)]
+        k = np.asarray(k, dtype=np.int64)
+        ua, ub = params[k], params[k + 1]
+        with _kernel_guard("placing mid-side nodes", f"edge {eid}"):
+            curve = BRepAdaptor_Curve(shape)
+            kind, _ = _curve_kind(curve)
+            u = 0.5 * (ua + ub)
+            if kind == "general":
+                for i, (a, b) in enumerate(zip(ua.tolist(), ub.tolist())):
+                    half = 0.5 * GCPnts_AbscissaPoint.Length_s(curve, a, b, 1e-10)
+                    ap = GCPnts_AbscissaPoint(curve, half, a, u[i], 1e-12)
+                    if ap.IsDone():
+                        u[i] = ap.Parameter()
+            return _points_at(curve, u)
+
+
 def _minimums(model: _Model, faces: dict[int, _Face], eids) -> dict[int, int]:
     """Smallest segment count per edge: 3 on a closed edge, and >= 3 per loop."""
     mins = {e: (3 if model.edges[e].closed else 1) for e in eids}
@@ -1253,6 +1283,8 @@ def mesh_shape(
     max_elements: int | None = 2_000_000,
     feature_angle: float | None = None,
     progress=None,
+    order: int = 1,
+    serendipity: bool = True,
     **face_options,
 ) -> QuadMesh:
     """Conforming all-quad mesh of the planar faces of a CAD shape.
@@ -1316,6 +1348,8 @@ def mesh_shape(
     """
     if errors not in _ERRORS:
         raise ValueError(f"errors must be one of {list(_ERRORS)}, got {errors!r}")
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
     if workers is not None and executor is not None:
         raise ValueError("give either executor= or workers=, not both")
     sf = as_size_function(_user_size(size))
@@ -1553,7 +1587,7 @@ def mesh_shape(
         points, quads, boundary, faces_out, edge_nodes, vertex_nodes = _compacted(
             points, quads, boundary, faces_out, edge_nodes, vertex_nodes
         )
-    return QuadMesh(
+    out = QuadMesh(
         points=points,
         quads=quads,
         face_ids=np.concatenate(all_fids),
@@ -1564,7 +1598,11 @@ def mesh_shape(
         vertex_nodes=vertex_nodes,
         skipped_faces=dict(model.skipped),
         failed_faces=failed,
+        curve_midpoints=_EdgeMidpoints(
+            {e: (model.edges[e].shape, model.edges[e].params) for e in edge_nodes}
+        ),
     )
+    return out if order == 1 else out.elevated(serendipity=serendipity)
 
 
 # --------------------------------------------------------------------------------------

@@ -13,6 +13,7 @@ from ._face import FaceOptions, mesh_face_loops
 from ._features import ThinFeatureCap, point_caps, thin_feature_cap
 from ._geom2d import corner_jacobians
 from ._geometry import discretize_domain, parse_geometry
+from ._order2 import PolylineMidpoints
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeLike, as_size_function
 from ._split import SplitOptions
@@ -139,6 +140,8 @@ def mesh(
     workers: int | None = None,
     thin_features: bool = True,
     progress=None,
+    order: int = 1,
+    serendipity: bool = True,
     **options,
 ) -> QuadMesh:
     """Mesh a planar domain or the planar faces of a CAD shape with quadrilaterals.
@@ -170,6 +173,11 @@ def mesh(
         ``progress(done, total)``, called with ``done = 0`` when meshing
         starts and then as each CAD face (or polygon of a MultiPolygon) is
         done; ``cadquad mesh`` draws its progress with it.
+    order : {1, 2}
+        2: second-order quads (:meth:`QuadMesh.elevated`), their boundary
+        mid-side nodes on the true curves.
+    serendipity : bool
+        Second order: 8-node quads (default), or 9-node with False.
     **options
         Face options (:class:`cadquad._face.FaceOptions` and
         :class:`cadquad._split.SplitOptions` fields): ``makeup``,
@@ -187,6 +195,8 @@ def mesh(
     """
     if errors not in ("raise", "skip"):
         raise ValueError(f"errors must be 'raise' or 'skip', got {errors!r}")
+    if order not in (1, 2):
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
     if _is_cad(geometry):
         from .adapters import ocp
 
@@ -199,6 +209,8 @@ def mesh(
             executor=executor,
             workers=workers,
             progress=progress,
+            order=order,
+            serendipity=serendipity,
             **options,
         )
     fopt = face_options(**options)
@@ -210,9 +222,10 @@ def mesh(
             f"the size asks for about {est:,.0f} elements, above max_elements = "
             f"{max_elements:,}; use a larger size or raise max_elements"
         )
-    return _mesh_polygons(
+    out = _mesh_polygons(
         polygons, sf, np.deg2rad(feature_angle), fopt, errors, thin_features, progress
     )
+    return out if order == 1 else out.elevated(serendipity=serendipity)
 
 
 def estimate(geometry, size) -> dict:
@@ -346,7 +359,7 @@ def _mesh_polygons(
     polygons, sf, feature_angle, fopt, errors, thin_features=True, progress=None
 ) -> QuadMesh:
     pts_all, quads_all, sizes_all, bnd_all = [], [], [], []
-    edge_nodes, vertex_nodes, failed = {}, {}, {}
+    edge_nodes, vertex_nodes, failed, curves = {}, {}, {}, {}
     offset = 0
     if progress is not None:
         progress(0, len(polygons))
@@ -365,8 +378,9 @@ def _mesh_polygons(
         nb = sum(len(lp) for lp in dom.loops)
         bnd = np.zeros(len(P), dtype=bool)
         bnd[:nb] = True
-        for ids in dom.curve_nodes:
+        for ids, curve in zip(dom.curve_nodes, dom.curves):
             edge_nodes[len(edge_nodes) + 1] = ids + offset
+            curves[len(edge_nodes)] = (curve.points, curve.node_s)
         for c in dom.corner_nodes:
             vertex_nodes[len(vertex_nodes) + 1] = int(c + offset)
         pts_all.append(P)
@@ -398,4 +412,5 @@ def _mesh_polygons(
         edge_nodes=edge_nodes,
         vertex_nodes=vertex_nodes,
         failed_faces=failed,
+        curve_midpoints=PolylineMidpoints(curves),
     )

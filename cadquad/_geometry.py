@@ -251,6 +251,7 @@ class Curve:
     nstar: float = 0.0
     n: int = 1
     samples: tuple | None = None
+    node_s: np.ndarray | None = None  # arc length of each node along ``points``
 
 
 @dataclass
@@ -260,6 +261,7 @@ class DiscretizedDomain:
     loops: list  # (K_i, 2) arrays
     curve_nodes: list  # per curve: indices into the concatenated loops, in curve order
     corner_nodes: list  # indices of corner nodes
+    curves: list | None = None  # the Curve of each entry of curve_nodes
 
 
 def _curves_of_ring(X: np.ndarray, ring: int, feature_angle: float) -> list[Curve]:
@@ -333,7 +335,7 @@ def discretize_domain(
         )
     closed_rings = {curves[i].ring for i in np.flatnonzero(closed)}
     corner_nodes = [c for c, cv in zip(corner_nodes, curves) if cv.ring not in closed_rings]
-    return DiscretizedDomain(loops, curve_nodes, corner_nodes)
+    return DiscretizedDomain(loops, curve_nodes, corner_nodes, curves)
 
 
 #: refinements of a discretized boundary that is not a valid polygon
@@ -351,6 +353,7 @@ def _place_nodes(curves, n, ring_ids, n_rings):
             c.n = int(n[ci])
             s, h = c.samples
             sk = place_by_size(s, h, c.n)
+            c.node_s = sk
             pts = polyline_at(c.points, sk)
             start = offset + sum(len(p) for p in pts_ring)
             ids = start + np.arange(c.n + 1)

@@ -12,11 +12,23 @@ points to)::
     |         |
     |         |
     0 ------- 1
+
+A second-order mesh (:meth:`QuadMesh.elevated`) keeps ``quads`` as the
+corner nodes and adds ``mid_nodes`` (M, 4), mid-side node ``k`` on the edge
+from corner ``k`` to corner ``k + 1``, and for 9-node quads ``centre_nodes``
+(M,); ``elements`` puts them together, corners first (the order of gmsh,
+VTK, Abaqus/CalculiX, meshio and scikit-fem)::
+
+    3 --- 6 --- 2
+    |           |
+    7     8     5
+    |           |
+    0 --- 4 --- 1
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
@@ -117,6 +129,22 @@ class QuadMesh:
     skipped_faces, failed_faces : Mapping[int, str]
         Faces not meshed (non-planar) or that failed with ``errors="skip"``,
         with the reason.
+    mid_nodes : (M, 4) int64 or None
+        Second order: the mid-side node of edge ``k`` (corner ``k`` to
+        ``k + 1``) of each quad, numbered after every corner node. In a
+        second-order mesh ``edge_nodes`` interleaves them: corner, mid-side,
+        corner, ... (``2 n + 1`` nodes for ``n`` segments).
+    centre_nodes : (M,) int64 or None
+        9-node quads: the centre node of each quad.
+    curve_midpoints : callable or None
+        ``curve_midpoints(edge_id, k) -> (len(k), 3)``: the points of the
+        true curve of ``edge_id`` midway by arc length between its corner
+        nodes ``k`` and ``k + 1`` (positions in the first-order
+        ``edge_nodes[edge_id]``). Set by :func:`cadquad.mesh`; what
+        :meth:`elevated` puts boundary mid-side nodes on.
+    moved_mid_nodes : int
+        Second order: boundary mid-side nodes moved from their curve toward
+        the chord to keep the element valid (see :mod:`cadquad._order2`).
     """
 
     points: np.ndarray
@@ -129,6 +157,10 @@ class QuadMesh:
     vertex_nodes: Mapping[int, int] = field(default_factory=dict)
     skipped_faces: Mapping[int, str] = field(default_factory=dict)
     failed_faces: Mapping[int, str] = field(default_factory=dict)
+    mid_nodes: np.ndarray | None = None
+    centre_nodes: np.ndarray | None = None
+    curve_midpoints: Callable | None = field(default=None, compare=False, repr=False)
+    moved_mid_nodes: int = 0
 
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=np.float64)
@@ -152,6 +184,22 @@ class QuadMesh:
             raise ValueError(
                 f"len(quads) = {len(self.quads)}, but len(face_ids) = {len(self.face_ids)}"
             )
+        if self.mid_nodes is None and self.centre_nodes is not None:
+            raise ValueError("centre_nodes need mid_nodes (9-node quads are second order)")
+        if self.mid_nodes is not None:
+            mid = _frozen(self.mid_nodes, np.int64, (0, 4))
+            object.__setattr__(self, "mid_nodes", mid)
+            if mid.shape != self.quads.shape:
+                raise ValueError(f"mid_nodes must be {self.quads.shape}, got {mid.shape}")
+            if self.centre_nodes is not None:
+                centre = _frozen(self.centre_nodes, np.int64, (0,))
+                object.__setattr__(self, "centre_nodes", centre)
+                if centre.shape != (len(self.quads),):
+                    raise ValueError(
+                        f"centre_nodes must be ({len(self.quads)},), got {centre.shape}"
+                    )
+            if len(mid) and self.quads.max() >= mid.min():
+                raise ValueError("mid-side nodes must be numbered after every corner node")
 
     # -- sizes -------------------------------------------------------------
     @property
@@ -162,10 +210,27 @@ class QuadMesh:
     def n_quads(self) -> int:
         return len(self.quads)
 
+    @property
+    def order(self) -> int:
+        """1 for 4-node quads, 2 for 8- and 9-node quads."""
+        return 1 if self.mid_nodes is None else 2
+
+    @property
+    def elements(self) -> np.ndarray:
+        """(M, 4), (M, 8) or (M, 9) node ids: corners, mid-side nodes, centre."""
+        if self.mid_nodes is None:
+            return self.quads
+        cols = [self.quads, self.mid_nodes]
+        if self.centre_nodes is not None:
+            cols.append(self.centre_nodes[:, None])
+        return np.hstack(cols)
+
     def __repr__(self) -> str:
+        kind = "" if self.order == 1 else f", nodes per quad={self.elements.shape[1]}"
         return (
-            f"QuadMesh(points={self.n_points}, quads={self.n_quads}, faces={len(self.faces)}, "
-            f"skipped={len(self.skipped_faces)}, failed={len(self.failed_faces)})"
+            f"QuadMesh(points={self.n_points}, quads={self.n_quads}{kind}, "
+            f"faces={len(self.faces)}, skipped={len(self.skipped_faces)}, "
+            f"failed={len(self.failed_faces)})"
         )
 
     # -- transforms (past participle: return new meshes) -------------------
@@ -174,10 +239,37 @@ class QuadMesh:
         return replace(self, points=points)
 
     def smoothed(self, **options) -> QuadMesh:
-        """A copy smoothed by :func:`cadquad.smooth` (boundary nodes stay put)."""
+        """A copy smoothed by :func:`cadquad.smooth` (boundary nodes stay put).
+
+        A second-order mesh is smoothed at its corners and elevated again.
+        """
         from ._smooth import smooth_mesh
 
+        if self.order == 2:
+            again = smooth_mesh(self.with_order(1), **options)
+            return again.elevated(serendipity=self.centre_nodes is None)
         return smooth_mesh(self, **options)
+
+    def elevated(self, *, serendipity: bool = True, **options) -> QuadMesh:
+        """The second-order mesh: 8-node quads, or 9-node with ``serendipity=False``.
+
+        Boundary mid-side nodes lie on the true curves (``curve_midpoints``),
+        others at the middle of their edge; see :func:`cadquad._order2.elevate`
+        (``min_jacobian_ratio=`` is its option).
+        """
+        from ._order2 import elevate
+
+        return elevate(self, serendipity=serendipity, **options)
+
+    def with_order(self, order: int, *, serendipity: bool = True, **options) -> QuadMesh:
+        """This mesh at ``order`` 1 (the corner nodes only) or 2 (:meth:`elevated`)."""
+        from ._order2 import elevate, linear
+
+        if order == 1:
+            return linear(self)
+        if order == 2:
+            return elevate(self, serendipity=serendipity, **options)
+        raise ValueError(f"order must be 1 or 2, got {order!r}")
 
     # -- analysis and output ------------------------------------------------
     def quality(self, **options):

@@ -9,7 +9,13 @@
 * valence (number of quads sharing an interior node); a node is irregular
   when its valence is not 4;
 * edge length over the requested size ``h`` (mean of the two end nodes'
-  ``node_sizes``); the share of edges within ``[h/√2, √2 h]``.
+  ``node_sizes``); the share of edges within ``[h/√2, √2 h]``;
+* Jacobian ratio of a quad: min over max of ``det J`` at the 3 x 3 Gauss
+  points, with every node of the element (so the curved edges of a
+  second-order mesh count; 1 for a parallelogram with straight edges).
+
+The shape measures above (scaled Jacobian, angles) are those of the corner
+quad, also for a second-order mesh.
 """
 
 from __future__ import annotations
@@ -107,6 +113,9 @@ class QualityReport:
     size_ratio_max: float = float("nan")
     size_in_range: float = float("nan")
     inverted: int = 0
+    order: int = 1
+    jacobian_ratio_min: float = float("nan")
+    jacobian_ratio_mean: float = float("nan")
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -132,6 +141,10 @@ class QualityReport:
             ),
             ("edges within [h/sqrt2, sqrt2 h]", f"{100 * self.size_in_range:.1f} %"),
             ("inverted quads", f"{self.inverted}"),
+            (
+                f"Jacobian ratio min / mean (order {self.order})",
+                f"{self.jacobian_ratio_min:.3f} / {self.jacobian_ratio_mean:.3f}",
+            ),
         ]
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"{a:<{w}}  {b}" for a, b in rows)
@@ -151,12 +164,18 @@ def _face_normals(mesh):
 
 def quality(mesh, *, face_id: int | None = None) -> QualityReport:
     """Judge a :class:`~cadquad.QuadMesh` (or one face of it with ``face_id``)."""
+    from ._order2 import jacobian_ratio
+
     P = np.asarray(mesh.points)
     quads = np.asarray(mesh.quads)
     normals = _face_normals(mesh)
+    ratio = jacobian_ratio(mesh)
+    elements = np.asarray(mesh.elements)
     if face_id is not None:
         sel = np.asarray(mesh.face_ids) == face_id
         quads = quads[sel]
+        elements = elements[sel]
+        ratio = ratio[sel]
         normals = None if normals is None else normals[sel]
     if not len(quads):
         raise ValueError("quality() of a mesh without quads")
@@ -189,7 +208,7 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
             size_in_range=float(np.mean((r >= 2**-0.5) & (r <= 2**0.5))),
         )
     return QualityReport(
-        n_nodes=int(len(used)),
+        n_nodes=int(len(np.unique(elements))),
         n_quads=int(len(quads)),
         sj_min=float(sj.min()),
         sj_mean=float(sj.mean()),
@@ -200,6 +219,9 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
         angle_max=float(eq["max_angle"].max()),
         valence=hist,
         irregular_fraction=irregular,
-        inverted=int(np.count_nonzero(sj <= 0)),
+        inverted=int(np.count_nonzero((sj <= 0) | (ratio <= 0))),
+        order=mesh.order,
+        jacobian_ratio_min=float(ratio.min()),
+        jacobian_ratio_mean=float(ratio.mean()),
         **ratio_stats,
     )

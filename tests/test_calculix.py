@@ -86,12 +86,21 @@ def edge_where(mesh, predicate) -> int:
 
 
 def edge_forces(mesh, eid, axis, traction):
-    """Consistent nodal forces of a uniform traction on a straight edge (linear elements)."""
+    """Consistent nodal forces of a uniform traction on a straight edge.
+
+    Linear elements: half of each segment to each end; quadratic: 1/6, 2/3, 1/6.
+    """
     nodes = np.asarray(mesh.edge_nodes[eid])
     s = mesh.points[nodes, axis]
     order = np.argsort(s)
     nodes, s = nodes[order], s[order]
     f = np.zeros(len(nodes))
+    if mesh.order == 2:
+        seg = s[2::2] - s[:-2:2]
+        f[:-2:2] += seg / 6 * traction
+        f[1::2] += 2 * seg / 3 * traction
+        f[2::2] += seg / 6 * traction
+        return nodes, f
     f[:-1] += 0.5 * np.diff(s) * traction
     f[1:] += 0.5 * np.diff(s) * traction
     return nodes, f
@@ -227,12 +236,28 @@ def tension_grid(x0=0.0, nasty=False):
     return cadquad.QuadMesh(pts, q, np.zeros(len(q), int), edge_nodes=edges, vertex_nodes=verts)
 
 
-@pytest.mark.parametrize(
-    ("etype", "x0", "nasty"),
-    [("CPS4", 0.0, False), ("CPE4", 0.0, False), ("CAX4", 1.0, False), ("CPS4", 0.0, True)],
-)
+PLANE_TYPES = [
+    ("CPS4", 0.0, False),
+    ("CPE4", 0.0, False),
+    ("CAX4", 1.0, False),
+    ("CPS4", 0.0, True),
+    ("CPS4R", 0.0, False),
+    ("CPE4R", 0.0, False),
+    ("CAX4R", 1.0, False),
+    ("CPS8", 0.0, False),
+    ("CPS8R", 0.0, True),
+    ("CPE8", 0.0, False),
+    ("CPE8R", 0.0, False),
+    ("CAX8", 1.0, False),
+    ("CAX8R", 1.0, False),
+]
+
+
+@pytest.mark.parametrize(("etype", "x0", "nasty"), PLANE_TYPES)
 def test_plane_elements_under_uniform_tension(tmp_path, etype, x0, nasty):
     mesh = tension_grid(x0, nasty)
+    if "8" in etype:
+        mesh = mesh.elevated()
     if nasty:
         assert len(repr(mesh.points[0, 0])) > 20 and len(repr(mesh.points[0, 1])) > 20
     cadquad.write(mesh, tmp_path / "mesh.inp", element_type=etype)
@@ -242,12 +267,12 @@ def test_plane_elements_under_uniform_tension(tmp_path, etype, x0, nasty):
         "*INCLUDE, INPUT=mesh.inp",
         *MATERIAL,
         "*SOLID SECTION, ELSET=EALL, MATERIAL=STEEL",
-        *([] if etype == "CAX4" else ["1."]),
+        *([] if etype.startswith("CAX") else ["1."]),
         "*BOUNDARY",
         "EDGE1, 2, 2",
         # plane: one node fixed in x stops the rigid slide; axisymmetric: no radial
         # rigid motion exists, and fixing a node's radius would restrain its hoop strain
-        *([] if etype == "CAX4" else ["VERTEX1, 1, 1"]),
+        *([] if etype.startswith("CAX") else ["VERTEX1, 1, 1"]),
         "*STEP",
         "*STATIC",
         "*DLOAD",
@@ -269,19 +294,28 @@ def test_plane_elements_under_uniform_tension(tmp_path, etype, x0, nasty):
     )
     syy = np.array([S[k + 1][1] for k in range(mesh.n_points)])
     sxx = np.array([S[k + 1][0] for k in range(mesh.n_points)])
+    # the top edge rises by sigma / E' over the height of 1
+    strain = {"CPS": 1 / E, "CPE": (1 - NU**2) / E, "CAX": 1 / E}[etype[:3]]
+    height = 1.0 - mesh.points[0, 1]
+    uy = np.array([U[n + 1][1] for n in mesh.edge_nodes[3]])
+    if etype == "CAX4R":
+        # ccx expands CAX4R into one-point C3D8R wedges whose hourglass modes this
+        # load excites (+-7 % along the top edge): only the mean stretch is exact-ish
+        assert uy.mean() == pytest.approx(strain * height, rel=0.02)
+        assert syy.mean() == pytest.approx(1.0, rel=0.02)
+        return
     # uniform stress; ccx's plane-element stresses carry a ~4e-5 offset of their own
     np.testing.assert_allclose(syy, 1.0, rtol=2e-4)
     np.testing.assert_allclose(sxx, 0.0, atol=1e-6)
-    # the top edge rises by sigma / E' over the height of 1
-    strain = {"CPS4": 1 / E, "CPE4": (1 - NU**2) / E, "CAX4": 1 / E}[etype]
-    height = 1.0 - mesh.points[0, 1]
-    uy = np.array([U[n + 1][1] for n in mesh.edge_nodes[3]])
     np.testing.assert_allclose(uy, strain * height, rtol=2e-5)  # frd keeps 6 digits
 
 
-def test_shell_elements_run(tmp_path):
+@pytest.mark.parametrize("etype", ["S4", "S4R", "S8", "S8R"])
+def test_shell_elements_run(tmp_path, etype):
     mesh = tension_grid()
-    cadquad.write(mesh, tmp_path / "mesh.inp", element_type="S4")
+    if "8" in etype:
+        mesh = mesh.elevated()
+    cadquad.write(mesh, tmp_path / "mesh.inp", element_type=etype)
     nodes, forces = edge_forces(mesh, 2, axis=1, traction=0.1)  # thickness 0.1: sigma = 1
     deck = [
         "*INCLUDE, INPUT=mesh.inp",

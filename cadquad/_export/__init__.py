@@ -188,7 +188,9 @@ def _umask() -> int:
 def to_meshio(mesh, *, quality: bool = True):
     """A :class:`meshio.Mesh` of ``mesh``.
 
-    Cells: one ``"quad"`` block. Cell data: ``face_id`` and, with
+    Cells: one ``"quad"`` block (``"quad8"`` or ``"quad9"`` for a
+    second-order mesh, corners first: VTK_QUADRATIC_QUAD = 23 and
+    VTK_BIQUADRATIC_QUAD = 28 in ``.vtu``). Cell data: ``face_id`` and, with
     ``quality=True``, the per-quad measures of :func:`cell_quality`
     (``scaled_jacobian``, ``min_angle``, ``max_angle``, ``aspect_ratio``,
     ``size_ratio``). Point data: ``node_size`` and ``boundary`` (0/1).
@@ -204,9 +206,10 @@ def to_meshio(mesh, *, quality: bool = True):
         "node_size": np.asarray(mesh.node_sizes, dtype=np.float64),
         "boundary": np.asarray(mesh.boundary, dtype=np.int8),
     }
+    cell_type = {4: "quad", 8: "quad8", 9: "quad9"}[mesh.elements.shape[1]]
     return meshio.Mesh(
         np.asarray(mesh.points, dtype=np.float64),
-        [("quad", np.asarray(mesh.quads, dtype=np.int64))],
+        [(cell_type, np.asarray(mesh.elements, dtype=np.int64))],
         point_data=point_data,
         cell_data=cell_data,
     )
@@ -238,7 +241,10 @@ def to_skfem(mesh):
 
     Quads are handed over counter-clockwise in x-y (reversed where the face
     normal is ``-z``). Named boundaries ``EDGE<k>`` (from
-    ``mesh.edge_nodes``) and subdomains ``FACE<k>`` are attached.
+    ``mesh.edge_nodes``) and subdomains ``FACE<k>`` are attached. A
+    second-order mesh becomes a ``MeshQuad2`` (9-node, isoparametric with
+    ``ElementQuad2``; an 8-node mesh gets the Coons centre of each quad),
+    its mid-side nodes on the curves as in ``mesh``.
 
     Raises
     ------
@@ -248,12 +254,22 @@ def to_skfem(mesh):
         scikit-fem is missing.
     """
     skfem = require("skfem", "skfem")
-    from ._cells import boundary_segments, face_label, planar_quads_ccw, require_planar_z
+    from .._order2 import linear
+    from ._cells import boundary_segments, face_label, planar_elements_ccw, require_planar_z
 
     require_planar_z(mesh, "scikit-fem MeshQuad")
-    quads = planar_quads_ccw(mesh)
-    p = np.ascontiguousarray(np.asarray(mesh.points)[:, :2].T)
-    m = skfem.MeshQuad(p, np.ascontiguousarray(quads.T))
+    quads = planar_elements_ccw(mesh)
+    xy = np.asarray(mesh.points)[:, :2]
+    if quads.shape[1] == 8:  # MeshQuad2 is the 9-node quad: add the centres
+        X = xy[quads]
+        centres = 0.5 * X[:, 4:8].sum(1) - 0.25 * X[:, :4].sum(1)
+        quads = np.column_stack([quads, len(xy) + np.arange(len(quads))])
+        xy = np.vstack([xy, centres])
+    p = np.ascontiguousarray(xy.T)
+    kind = skfem.MeshQuad if quads.shape[1] == 4 else skfem.MeshQuad2
+    m = kind(p, np.ascontiguousarray(quads.T))
+    # the facets of a MeshQuad2 are its corner pairs, as for the first-order mesh
+    mesh = linear(mesh)
     # skfem numbers facets by sorted node pairs; look each edge segment up
     facets = np.sort(np.asarray(m.facets), axis=0)
     keys = {(int(a), int(b)): i for i, (a, b) in enumerate(facets.T)}

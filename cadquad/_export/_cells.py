@@ -21,6 +21,7 @@ __all__ = [
     "plane_z",
     "require_planar_z",
     "planar_quads_ccw",
+    "planar_elements_ccw",
     "quad_normals",
 ]
 
@@ -254,3 +255,25 @@ def planar_quads_ccw(mesh) -> np.ndarray:
     flip = area2 < 0
     q[flip] = q[flip][:, [0, 3, 2, 1]]
     return q
+
+
+#: the node permutation that reverses a quad's orientation, keeping node 0 first:
+#: corners (0, 3, 2, 1), mid-sides of edges 3-0, 2-3, 1-2, 0-1, then the centre
+FLIP = np.array([0, 3, 2, 1, 7, 6, 5, 4, 8])
+
+
+def planar_elements_ccw(mesh) -> np.ndarray:
+    """(M, 4|8|9) ``mesh.elements`` counter-clockwise in x-y (for a planar mesh).
+
+    As :func:`planar_quads_ccw`, for first- and second-order quads: a
+    reversed quad keeps each mid-side node on its edge.
+    """
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    q = np.asarray(mesh.quads, dtype=np.int64)
+    e = np.asarray(mesh.elements, dtype=np.int64).copy()
+    x = pts[q, 0]
+    y = pts[q, 1]
+    area2 = (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(1)
+    flip = area2 < 0
+    e[flip] = e[flip][:, FLIP[: e.shape[1]]]
+    return e

@@ -24,17 +24,29 @@ import numpy as np
 
 from .._errors import ExportError
 from . import register_format
-from ._cells import face_label, planar_quads_ccw, plane_z, require_planar_z
+from ._cells import face_label, planar_elements_ccw, plane_z, require_planar_z
 
 __all__ = ["write_inp", "format_float", "format_floats", "ELEMENT_TYPES"]
 
-#: element types and whether they are plane (2-D, x-y) elements
+#: element types: (plane (2-D, x-y) element?, nodes per element); R = reduced integration
 ELEMENT_TYPES = {
-    "CPS4": True,  # plane stress
-    "CPE4": True,  # plane strain
-    "CAX4": True,  # axisymmetric, x = radius, y = axis
-    "S4": False,  # shell
-    "S4R": False,  # shell, reduced integration
+    "CPS4": (True, 4),  # plane stress
+    "CPE4": (True, 4),  # plane strain
+    "CAX4": (True, 4),  # axisymmetric, x = radius, y = axis
+    "S4": (False, 4),  # shell
+    "S4R": (False, 4),
+    "CPS4R": (True, 4),
+    "CPE4R": (True, 4),
+    "CAX4R": (True, 4),
+    # second order (8-node serendipity quads, corners then mid-sides)
+    "CPS8": (True, 8),
+    "CPS8R": (True, 8),
+    "CPE8": (True, 8),
+    "CPE8R": (True, 8),
+    "CAX8": (True, 8),
+    "CAX8R": (True, 8),
+    "S8": (False, 8),
+    "S8R": (False, 8),
 }
 
 MAX_FIELD = 20  # CalculiX reads 20 characters per number field
@@ -106,9 +118,12 @@ def _unique_in_order(a: np.ndarray) -> np.ndarray:
 
 
 def default_element_type(mesh) -> str:
-    """CPS4 for a single face in a plane z = const, S4 otherwise."""
+    """CPS4 (CPS8) for a single face in a plane z = const, S4 (S8R) otherwise."""
     single = len(np.unique(np.asarray(mesh.face_ids))) <= 1
-    return "CPS4" if single and plane_z(mesh) is not None else "S4"
+    plane = single and plane_z(mesh) is not None
+    if mesh.order == 2:
+        return "CPS8" if plane else "S8R"
+    return "CPS4" if plane else "S4"
 
 
 def write_inp(
@@ -124,12 +139,16 @@ def write_inp(
     ----------
     mesh : QuadMesh
     path : str or os.PathLike
-    element_type : {"CPS4", "CPE4", "CAX4", "S4", "S4R"}, optional
-        Default: ``"CPS4"`` for a single face in a plane z = const, ``"S4"``
-        for anything else (3-D shells, several CAD faces). Plane types
-        (CPS4, CPE4, CAX4) need a mesh in a plane z = const; they are
-        written with x-y coordinates only and counter-clockwise in x-y.
-        CAX4 also needs x >= 0 (x is the radius).
+    element_type : str, optional
+        First order: CPS4, CPE4, CAX4, S4, S4R, CPS4R, CPE4R, CAX4R; second
+        order (8-node quads, :meth:`QuadMesh.elevated`): CPS8, CPS8R, CPE8,
+        CPE8R, CAX8, CAX8R, S8, S8R. Default: ``"CPS4"`` (``"CPS8"``) for a
+        single face in a plane z = const, ``"S4"`` (``"S8R"``) for anything
+        else (3-D shells, several CAD faces). Plane types (CP*, CAX*) need a
+        mesh in a plane z = const; they are written with x-y coordinates only
+        and counter-clockwise in x-y. CAX* also needs x >= 0 (x is the
+        radius). CalculiX has no 9-node quad (no S9R5): a 9-node mesh is
+        refused.
     heading : str, optional
         A comment line (``** ...``) at the top.
 
@@ -146,24 +165,34 @@ def write_inp(
         raise ExportError(
             f"unknown element_type {element_type!r}; choose one of {', '.join(ELEMENT_TYPES)}"
         )
-    plane = ELEMENT_TYPES[etype]
+    plane, nodes = ELEMENT_TYPES[etype]
+    have = mesh.elements.shape[1]
+    if have != nodes:
+        fix = {
+            4: "mesh.elevated() gives 8-node quads (or use a first-order type)",
+            8: "use a second-order type (CPS8, CPS8R, CPE8, CPE8R, CAX8, CAX8R, S8, S8R)",
+            9: "CalculiX has no 9-node quad: elevate with serendipity=True (8 nodes)",
+        }[have]
+        raise ExportError(
+            f"element type {etype} has {nodes} nodes, but the mesh has {have}-node quads; {fix}"
+        )
     pts = np.asarray(mesh.points, dtype=np.float64)
     if not np.isfinite(pts).all():
         k = int(np.flatnonzero(~np.isfinite(pts).all(1))[0])
         raise ExportError(f"node {k} has a non-finite coordinate {tuple(pts[k])}")
     if plane:
         require_planar_z(mesh, f"element type {etype}")
-        quads = planar_quads_ccw(mesh)
-        if etype == "CAX4":
+        quads = planar_elements_ccw(mesh)
+        if etype.startswith("CAX"):
             used = np.unique(quads)
             if len(used) and pts[used, 0].min() < -1e-12 * max(1.0, np.abs(pts).max()):
                 k = int(used[np.argmin(pts[used, 0])])
                 raise ExportError(
-                    f"CAX4 needs x >= 0 (x is the radius), but node {k} has x = {pts[k, 0]!r}"
+                    f"{etype} needs x >= 0 (x is the radius), but node {k} has x = {pts[k, 0]!r}"
                 )
         coords = pts[:, :2]
     else:
-        quads = np.asarray(mesh.quads, dtype=np.int64)
+        quads = np.asarray(mesh.elements, dtype=np.int64)
         coords = pts
 
     lines: list[str] = []
@@ -182,7 +211,7 @@ def write_inp(
         sel = np.flatnonzero(labels == lab)
         lines.append(f"*ELEMENT, TYPE={etype}, ELSET=FACE{face_label(int(lab))}")
         rows = np.column_stack([sel + 1, conn[sel]]).tolist()
-        lines.extend(f"{e}, {a}, {b}, {c}, {d}" for e, a, b, c, d in rows)
+        lines.extend(", ".join(map(str, r)) for r in rows)
     if len(quads):
         lines.append("*ELSET, ELSET=EALL, GENERATE")
         lines.append(f"1, {len(quads)}, 1")

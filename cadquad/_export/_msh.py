@@ -1,7 +1,9 @@
 """Gmsh ``.msh`` (ASCII, version 4.1 by default, or 2.2).
 
-What goes in: the quads (element type 3), one 2-node line element (type 1)
-per segment of every CAD edge in ``mesh.edge_nodes``, and physical groups
+What goes in: the quads (element type 3; second order: 16 for 8 nodes, 10
+for 9 nodes, corners first as gmsh numbers them), one 2-node line element
+(type 1; second order: a 3-node line, type 8, ends then middle) per segment
+of every CAD edge in ``mesh.edge_nodes``, and physical groups
 named ``FACE<k>`` (dimension 2, tag k) and ``EDGE<k>`` (dimension 1, tag k).
 Element tags: quad ``k`` is element ``k + 1``; the lines follow. Node ``k``
 is node ``k + 1``.
@@ -22,7 +24,9 @@ from ._cells import boundary_segments, face_label
 
 __all__ = ["write_msh"]
 
-QUAD, LINE = 3, 1  # gmsh element type numbers
+#: gmsh element types by nodes per quad, and of the matching boundary line
+QUAD_TYPES = {4: 3, 8: 16, 9: 10}
+LINE_TYPES = {4: 1, 8: 8, 9: 8}  # 2-node line; 3-node line (ends, then middle)
 
 
 def _g(x: float) -> str:
@@ -37,6 +41,12 @@ def _xyz_lines(pts: np.ndarray) -> list[str]:
 def _edge_lines(mesh) -> dict[int, np.ndarray]:
     cache: dict = {}
     out = {}
+    if mesh.order == 2:  # corner, mid-side, corner, ...: rows (end, end, middle)
+        for eid in sorted(mesh.edge_nodes):
+            e = np.asarray(mesh.edge_nodes[eid], dtype=np.int64)
+            if len(e) >= 3:
+                out[int(eid)] = np.column_stack([e[:-2:2], e[2::2], e[1::2]])
+        return out
     for eid in sorted(mesh.edge_nodes):
         seg = boundary_segments(mesh, eid, cache)
         if len(seg):
@@ -80,7 +90,8 @@ def _physical_names(face_labels, edge_ids) -> list[str]:
 
 
 def _write_22(mesh, pts, lines) -> str:
-    quads = np.asarray(mesh.quads, dtype=np.int64) + 1
+    quads = np.asarray(mesh.elements, dtype=np.int64) + 1
+    qtype, ltype = QUAD_TYPES[quads.shape[1]], LINE_TYPES[quads.shape[1]]
     labels = [face_label(int(f)) for f in np.asarray(mesh.face_ids)]
     face_labels = sorted(set(labels))
     out = ["$MeshFormat", "2.2 0 8", "$EndMeshFormat"]
@@ -92,12 +103,12 @@ def _write_22(mesh, pts, lines) -> str:
     out += ["$Elements", str(len(quads) + n_lines)]
     # elm-number elm-type number-of-tags physical elementary node-list
     for k, (q, lab) in enumerate(zip(quads.tolist(), labels), start=1):
-        out.append(f"{k} {QUAD} 2 {lab} {lab} {q[0]} {q[1]} {q[2]} {q[3]}")
+        out.append(f"{k} {qtype} 2 {lab} {lab} " + " ".join(map(str, q)))
     tag = len(quads)
     for eid, seg in sorted(lines.items()):
-        for a, b in (seg + 1).tolist():
+        for row in (seg + 1).tolist():
             tag += 1
-            out.append(f"{tag} {LINE} 2 {eid} {eid} {a} {b}")
+            out.append(f"{tag} {ltype} 2 {eid} {eid} " + " ".join(map(str, row)))
     out.append("$EndElements")
     return "\n".join(out) + "\n"
 
@@ -109,6 +120,8 @@ def _bbox(p: np.ndarray) -> str:
 
 def _write_41(mesh, pts, lines) -> str:
     quads = np.asarray(mesh.quads, dtype=np.int64)
+    elements = np.asarray(mesh.elements, dtype=np.int64)
+    qtype, ltype = QUAD_TYPES[elements.shape[1]], LINE_TYPES[elements.shape[1]]
     fids = np.asarray(mesh.face_ids, dtype=np.int64)
     labels = np.where(fids > 0, fids, 1)
     face_labels = [int(f) for f in np.unique(labels)]
@@ -128,7 +141,7 @@ def _write_41(mesh, pts, lines) -> str:
         free = nodes[dim[nodes] == -1]
         dim[free], ent[free] = 1, e
     for lab in face_labels:
-        nodes = np.unique(quads[labels == lab])
+        nodes = np.unique(elements[labels == lab])
         free = nodes[dim[nodes] == -1]
         dim[free], ent[free] = 2, lab
     orphan = dim == -1
@@ -155,7 +168,7 @@ def _write_41(mesh, pts, lines) -> str:
     qlab = np.repeat(labels, 4)
     face_curves: dict[int, list[int]] = {lab: [] for lab in face_labels}
     if edge_ids:
-        first = np.sort(np.array([lines[e][0] for e in edge_ids], dtype=np.int64), axis=1)
+        first = np.sort(np.array([lines[e][0, :2] for e in edge_ids], dtype=np.int64), axis=1)
         ekey = first[:, 0] * max(n, 1) + first[:, 1]
         hit = np.isin(qkey, ekey)
         pairs = set(zip(qkey[hit].tolist(), qlab[hit].tolist()))
@@ -202,19 +215,19 @@ def _write_41(mesh, pts, lines) -> str:
     n_el = len(quads) + n_lines
     eblocks = [lab for lab in face_labels if (labels == lab).any()]
     out += ["$Elements", f"{len(eblocks) + len(edge_ids)} {n_el} {1 if n_el else 0} {n_el}"]
-    conn = quads + 1
+    conn = elements + 1
     for lab in eblocks:
         sel = np.flatnonzero(labels == lab)
-        out.append(f"2 {lab} {QUAD} {len(sel)}")
+        out.append(f"2 {lab} {qtype} {len(sel)}")
         rows = np.column_stack([sel + 1, conn[sel]]).tolist()
-        out += [f"{k} {a} {b} {c} {d}" for k, a, b, c, d in rows]
+        out += [" ".join(map(str, r)) for r in rows]
     tag = len(quads)
     for e in edge_ids:
         seg = lines[e] + 1
-        out.append(f"1 {e} {LINE} {len(seg)}")
-        for a, b in seg.tolist():
+        out.append(f"1 {e} {ltype} {len(seg)}")
+        for row in seg.tolist():
             tag += 1
-            out.append(f"{tag} {a} {b}")
+            out.append(f"{tag} " + " ".join(map(str, row)))
     out.append("$EndElements")
     return "\n".join(out) + "\n"
 
