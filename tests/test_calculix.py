@@ -10,44 +10,14 @@ d/W = 0.1 for the loaded width W = 1; Heywood's fit 2 + (1 - d/W)^3 over
 
 from __future__ import annotations
 
-import shutil
-import subprocess
-
 import numpy as np
 import pytest
+from fe_cases import CCX, MATERIAL, NU, E, read_frd, run_ccx
 
 import cadquad
 from cadquad._export._inp import format_float
 
-CCX = shutil.which("ccx")
 pytestmark = pytest.mark.skipif(CCX is None, reason="CalculiX (ccx) is not installed")
-
-E, NU = 210_000.0, 0.3
-
-
-def run_ccx(workdir, deck: str, job: str = "job") -> str:
-    (workdir / f"{job}.inp").write_text(deck)
-    res = subprocess.run([CCX, "-i", job], cwd=workdir, capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-2000:]
-    assert "*ERROR" not in res.stdout, res.stdout[-3000:]
-    assert (workdir / f"{job}.frd").exists(), res.stdout[-2000:]
-    return res.stdout
-
-
-def read_frd(path, block: str) -> dict[int, np.ndarray]:
-    """Nodal values of the last result block ``block`` (e.g. "STRESS", "DISP")."""
-    lines = path.read_text().splitlines()
-    starts = [k for k, line in enumerate(lines) if line.startswith(f" -4  {block}")]
-    assert starts, f"no {block} block in {path.name}"
-    out = {}
-    for line in lines[starts[-1] + 1 :]:
-        if line.startswith(" -3"):
-            break
-        if line.startswith(" -1"):
-            # fixed columns: ' -1', node id in 10, then values of 12 characters
-            vals = [float(line[13 + 12 * j : 25 + 12 * j]) for j in range((len(line) - 13) // 12)]
-            out[int(line[3:13])] = np.array(vals)
-    return out
 
 
 def read_frd_nodes(path) -> dict[int, np.ndarray]:
@@ -106,9 +76,6 @@ def edge_forces(mesh, eid, axis, traction):
     return nodes, f
 
 
-MATERIAL = ["*MATERIAL, NAME=STEEL", "*ELASTIC", f"{E:.1f}, {NU}"]
-
-
 # -- the plate with a hole ------------------------------------------------------------
 
 R = 0.05  # hole radius: diameter 0.1
@@ -121,14 +88,13 @@ def hole_size(points):
     return np.minimum(0.006 + 0.2 * (r - R), 0.08)
 
 
-@pytest.fixture(scope="module")
-def plate_result(tmp_path_factory):
+def solve_plate(work, size, etype="CPS4"):
+    """The plate with a hole under tension, meshed at ``size`` and solved with ``etype``."""
     from shapely.geometry import Point, box
 
-    work = tmp_path_factory.mktemp("ccx_plate")
     plate = box(-1.0, -0.5, 1.0, 0.5).difference(Point(0, 0).buffer(R, quad_segs=180))
-    mesh = cadquad.mesh(plate, size=hole_size)
-    cadquad.write(mesh, work / "plate_mesh.inp", element_type="CPS4")
+    mesh = cadquad.mesh(plate, size=size, order=2 if "8" in etype else 1)
+    cadquad.write(mesh, work / "plate_mesh.inp", element_type=etype)
 
     P = mesh.points
     right = edge_where(mesh, lambda p: np.allclose(p[:, 0], 1.0))
@@ -172,6 +138,17 @@ def plate_result(tmp_path_factory):
         "ip": read_dat_stresses(work / "plate.dat"),
         "force": forces.sum(),
     }
+
+
+def peak_kt(result) -> float:
+    """Peak nodal hoop stress on the hole over the gross nominal stress (1)."""
+    S = result["stress"]
+    return float(max(S[n + 1][0] for n in result["hole_nodes"]))
+
+
+@pytest.fixture(scope="module")
+def plate_result(tmp_path_factory):
+    return solve_plate(tmp_path_factory.mktemp("ccx_plate"), hole_size)
 
 
 def test_plate_with_hole_peak_stress_matches_howland(plate_result):
@@ -338,3 +315,49 @@ def test_shell_elements_run(tmp_path, etype):
     U = read_frd(tmp_path / "job.frd", "DISP")
     ux = np.array([U[n + 1][0] for n in mesh.edge_nodes[2]])
     np.testing.assert_allclose(ux, 2.0 / E, rtol=1e-3)  # sigma L / E with L = 2
+
+
+# -- second order (issue 15): the bars ----------------------------------------------
+
+
+def coarse_hole_size(points):
+    """Twice ``hole_size``: about a quarter of its elements."""
+    return 2.0 * hole_size(points)
+
+
+def test_cps8r_plate_with_hole_beats_cps4_with_four_times_the_elements(plate_result, tmp_path):
+    quad8 = solve_plate(tmp_path, coarse_hole_size, "CPS8R")
+    n4, n8 = plate_result["mesh"].n_quads, quad8["mesh"].n_quads
+    kt4, kt8 = peak_kt(plate_result), peak_kt(quad8)
+    err4, err8 = (100 * (k / KT_HOWLAND - 1) for k in (kt4, kt8))
+    print(
+        f"\nplate with hole: CPS4 {n4} elements Kt = {kt4:.4f} ({err4:+.2f} %); "
+        f"CPS8R {n8} elements Kt = {kt8:.4f} ({err8:+.2f} %)"
+    )
+    assert 4 * n8 <= n4
+    assert quad8["force"] == pytest.approx(1.0)
+    assert abs(kt8 - KT_HOWLAND) <= abs(kt4 - KT_HOWLAND)
+
+
+def test_le1_cps8r_within_one_percent_at_few_elements(tmp_path):
+    from fe_cases import LE1_TARGET, le1_domain, le1_sigma_yy
+
+    mesh = cadquad.mesh(le1_domain(), size=0.3, order=2)
+    syy = le1_sigma_yy(mesh, tmp_path, "CPS8R")
+    print(f"\nNAFEMS LE1: {mesh.n_quads} CPS8R, sigma_yy(D) = {syy:.3f} MPa (target 92.7)")
+    assert mesh.n_quads <= 500
+    assert abs(syy / LE1_TARGET - 1) < 0.01
+
+
+def test_cantilever_cps8r_within_one_percent_of_timoshenko(tmp_path):
+    from fe_cases import BEAM_H, BEAM_L, cantilever_tip, timoshenko_tip
+    from shapely.geometry import box
+
+    mesh = cadquad.mesh(box(0, 0, BEAM_L, BEAM_H), size=0.5, order=2)
+    assert mesh.n_quads == 40
+    tip = cantilever_tip(mesh, tmp_path, "CPS8R")
+    print(f"\ncantilever: 40 CPS8R, tip {tip:.6g} vs Timoshenko {timoshenko_tip():.6g}")
+    assert abs(tip / timoshenko_tip() - 1) < 0.01
+    # the same 40 quads as CPS4 lock in bending: far stiffer
+    lin = cantilever_tip(mesh.with_order(1), tmp_path, "CPS4")
+    assert lin < 0.9 * timoshenko_tip()
