@@ -348,6 +348,8 @@ def _cmd_mesh(args, parser) -> int:
     size = read_size_field(args.size_field) if args.size_field else args.size
     limit = args.max_elements if args.max_elements is not None else CLI_MAX_ELEMENTS
     options = {"errors": args.errors, "max_elements": limit}
+    if args.order == 2:
+        options["order"] = 2
     if args.feature_angle is not None:
         options["feature_angle"] = args.feature_angle
     if args.workers is not None:
@@ -519,6 +521,7 @@ def _positive_int(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
+    from ._export._inp import ELEMENT_TYPES
 
     parser = argparse.ArgumentParser(
         prog="cadquad",
@@ -562,9 +565,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     m.add_argument(
         "--element-type",
-        choices=["CPS4", "CPE4", "CAX4", "S4", "S4R"],
+        choices=list(ELEMENT_TYPES),
         type=str.upper,
-        help=".inp element type (default: CPS4 for one planar face in z = const, S4 otherwise)",
+        help=".inp element type (default: CPS4 for one planar face in z = const, S4 otherwise; "
+        "CPS8 and S8R with --order 2)",
+    )
+    m.add_argument(
+        "--order",
+        type=int,
+        choices=[1, 2],
+        default=1,
+        help="2: 8-node quads, mid-side nodes on the true curves (default 1)",
     )
     m.add_argument("--msh-version", choices=["4.1", "2.2"], help=".msh version (default 4.1)")
     m.add_argument(

@@ -543,3 +543,14 @@ def test_console_script(plate_json, tmp_path):
     )
     assert res.returncode == 0, res.stderr
     assert (tmp_path / "p.msh").read_text().startswith("$MeshFormat\n4.1 0 8\n")
+
+
+def test_mesh_order_2_writes_cps8(plate_json, tmp_path):
+    out = tmp_path / "p.inp"
+    assert (
+        main(["mesh", str(plate_json), "--size", "0.25", "--order", "2", "-o", str(out), "-q"]) == 0
+    )
+    text = out.read_text()
+    assert "TYPE=CPS8," in text
+    rows = [ln for ln in text.splitlines() if ln[:1].isdigit() and ln.count(",") == 8]
+    assert rows

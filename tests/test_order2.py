@@ -142,6 +142,29 @@ def test_cad_mid_side_nodes_on_the_true_circle():
     assert r.order == 2 and 0 < r.jacobian_ratio_min <= r.jacobian_ratio_mean <= 1
 
 
+@pytest.mark.filterwarnings("ignore:cadquad meshes planar faces only")
+def test_cad_mid_side_nodes_halve_the_arc_length_of_an_ellipse():
+    bd = pytest.importorskip("build123d")
+    a, b = 2.0, 1.0
+    m = cadquad.mesh(bd.Rectangle(6, 4) - bd.Ellipse(a, b), size=0.3, order=2)
+
+    def arc(t0, t1):  # arc length of the ellipse between parameters, by Gauss-Legendre
+        g, w = np.polynomial.legendre.leggauss(40)
+        t = 0.5 * (t0 + t1)[:, None] + 0.5 * (t1 - t0)[:, None] * g
+        return 0.5 * (t1 - t0) * (w * np.hypot(a * np.sin(t), b * np.cos(t))).sum(1)
+
+    found = False
+    for ids in m.edge_nodes.values():
+        P = m.points[np.asarray(ids)]
+        if not np.allclose((P[:, 0] / a) ** 2 + (P[:, 1] / b) ** 2, 1, atol=1e-6):
+            continue
+        found = True
+        t = np.unwrap(np.arctan2(P[:, 1] / b, P[:, 0] / a))
+        first, second = arc(t[:-2:2], t[1::2]), arc(t[1::2], t[2::2])
+        np.testing.assert_allclose(first, second, rtol=1e-9)
+    assert found
+
+
 def test_tight_curve_pulls_mid_side_nodes_toward_the_chord(caplog):
     # a thin ring meshed far coarser than its radius: on the inner circle the arc
     # bulges into quads that are thinner than the bulge
