@@ -66,6 +66,7 @@ _G = np.sqrt(0.6)
 GAUSS_3X3 = np.array([[a, b] for b in (-_G, 0.0, _G) for a in (-_G, 0.0, _G)])
 
 _BISECTIONS = 40
+_PASSES = 4
 
 
 def shape_gradients(xi: np.ndarray, nodes: int) -> tuple[np.ndarray, np.ndarray]:
@@ -231,7 +232,8 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
     a, b = keys // max(N, 1), keys % max(N, 1)
     chord = 0.5 * (P[a] + P[b])
     mid_xyz = chord.copy()
-    curved = np.zeros(len(keys), dtype=bool)
+    curved = np.zeros(len(keys), dtype=bool)  # on a curve given by curve_midpoints
+    on_edge = np.zeros(len(keys), dtype=bool)  # a segment of edge_nodes
     edge_nodes = {}
     for eid, nodes in mesh.edge_nodes.items():
         nodes = np.asarray(nodes, dtype=np.int64)
@@ -247,6 +249,7 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
             raise ValueError(
                 f"edge {eid}: its segment {k} (nodes {nodes[k]}, {nodes[k + 1]}) is no quad edge"
             )
+        on_edge[j] = True
         if mesh.curve_midpoints is not None:
             mid_xyz[j] = np.asarray(mesh.curve_midpoints(eid, np.arange(len(j))), dtype=float)
             curved[j] = True
@@ -268,14 +271,20 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
     # curved one for more than half of its ratio
     ds = jacobian_dets(_with_centre(straight, nodes), normals[cand], xi)
     floor = np.minimum(min_jacobian_ratio, 0.5 * ds.min(1) / ds.max(1))
-    for _ in range(4):  # a node shared by two quads takes the smaller fraction of the two
+    # a node shared by two quads takes the smaller fraction of the two, which
+    # may leave the other quad to do again; after _PASSES rounds a quad still
+    # invalid is made straight-sided (valid by construction)
+    for rnd in range(2 * _PASSES):
         X = np.concatenate([P[Q[cand]], chord[ids] + frac[ids][..., None] * offset[ids]], axis=1)
         d = jacobian_dets(_with_centre(X, nodes), normals[cand], xi)
         bad = np.flatnonzero(d.min(1) < floor * d.max(1))
         if not len(bad):
             break
-        D = frac[ids[bad]][..., None] * offset[ids[bad]]
-        t = _fold_fraction(straight[bad], D, normals[cand[bad]], nodes, floor[bad])
+        if rnd < _PASSES:
+            D = frac[ids[bad]][..., None] * offset[ids[bad]]
+            t = _fold_fraction(straight[bad], D, normals[cand[bad]], nodes, floor[bad])
+        else:
+            t = np.zeros(len(bad))
         np.minimum.at(frac, ids[bad].ravel(), (frac[ids[bad]] * t[:, None]).ravel())
     pos = chord + frac[:, None] * offset
     moved = int(np.count_nonzero(curved & (frac < 1.0)))
@@ -294,7 +303,7 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
     h = np.asarray(mesh.node_sizes, dtype=float)
     sizes = [h, 0.5 * (h[a] + h[b])]
     bnd = np.asarray(mesh.boundary, dtype=bool)
-    flags = [bnd, curved | _on_edges(mesh, keys, N)]
+    flags = [bnd, on_edge]
     if centre is not None:
         sizes.append(h[Q].mean(1))
         flags.append(np.zeros(M, dtype=bool))
@@ -308,18 +317,6 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
         centre_nodes=centre,
         moved_mid_nodes=moved,
     )
-
-
-def _on_edges(mesh, keys, N) -> np.ndarray:
-    """Which unique quad edges (by key) are segments of ``mesh.edge_nodes``."""
-    out = np.zeros(len(keys), dtype=bool)
-    for nodes in mesh.edge_nodes.values():
-        nodes = np.asarray(nodes, dtype=np.int64)
-        if len(nodes) < 2:
-            continue
-        s = np.sort(np.column_stack([nodes[:-1], nodes[1:]]), axis=1)
-        out |= np.isin(keys, s[:, 0] * N + s[:, 1])
-    return out
 
 
 def linear(mesh):

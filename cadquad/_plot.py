@@ -91,6 +91,23 @@ def _shell_collection_class():
     return ShellCollection
 
 
+#: points per edge of a second-order quad's drawn outline
+_CURVE_SAMPLES = 6
+
+
+def _outlines(mesh, pts) -> np.ndarray:
+    """(M, K, 3) outline of every quad: its corners, or its curved edges sampled (order 2)."""
+    quads = np.asarray(mesh.quads, dtype=np.int64)
+    if mesh.order == 1:
+        return pts[quads]
+    # the quadratic through corner k, mid-side node k and corner k + 1, at t in [0, 1)
+    t = np.arange(_CURVE_SAMPLES) / _CURVE_SAMPLES
+    a, m, b = pts[quads], pts[np.asarray(mesh.mid_nodes)], pts[np.roll(quads, -1, axis=1)]
+    w = [(1 - t) * (1 - 2 * t), 4 * t * (1 - t), t * (2 * t - 1)]
+    out = sum(wk[None, None, :, None] * x[:, :, None, :] for wk, x in zip(w, (a, m, b)))
+    return out.reshape(len(quads), -1, 3)
+
+
 def _view_direction(ax) -> np.ndarray:
     """Unit vector from the scene towards the eye of a 3-D Axes."""
     el, az = np.radians(ax.elev), np.radians(ax.azim)
@@ -266,7 +283,7 @@ def plot(
         from matplotlib.collections import PolyCollection
 
         coll = PolyCollection(
-            pts[quads][:, :, :2],
+            _outlines(mesh, pts)[:, :, :2],
             facecolors=facecolors,
             edgecolors=edgecolor,
             linewidths=linewidth,

@@ -192,7 +192,12 @@ def test_smoothed_and_plot_keep_working(plate_mesh):
     s = m2.smoothed()
     assert s.order == 2 and s.elements.shape == m2.elements.shape
     pytest.importorskip("matplotlib")
-    m2.plot()
+    ax = m2.plot()
+    # the curved edges are drawn through their mid-side nodes, six points per edge
+    outline = ax.collections[0].get_paths()[0].vertices
+    assert len(outline) >= 24
+    mids = m2.points[m2.mid_nodes[0], :2]
+    assert all(np.hypot(*(outline - p).T).min() < 1e-12 for p in mids)
 
 
 # -- export ------------------------------------------------------------------------
