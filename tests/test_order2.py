@@ -165,26 +165,58 @@ def test_cad_mid_side_nodes_halve_the_arc_length_of_an_ellipse():
     assert found
 
 
-def test_tight_curve_pulls_mid_side_nodes_toward_the_chord(caplog):
-    # a thin ring meshed far coarser than its radius: on the inner circle the arc
-    # bulges into quads that are thinner than the bulge
-    ring = Point(0, 0).buffer(1.3, quad_segs=180).difference(Point(0, 0).buffer(1, quad_segs=180))
-    m = cadquad.mesh(ring, size=1.0, thin_features=False)
-    raw = m.elevated(min_jacobian_ratio=-np.inf)  # every node on its curve
+def bulging_strip(sagitta):
+    """Two quads 0.2 high on a bottom edge whose 'true curve' bulges up by ``sagitta``."""
+    pts = [[0, 0], [1, 0], [2, 0], [0, 0.2], [1, 0.2], [2, 0.2]]
+    quads = [[0, 1, 4, 3], [1, 2, 5, 4]]
+
+    def bulge(eid, k):
+        k = np.asarray(k)
+        return np.column_stack([0.5 + k, np.full(len(k), sagitta), np.zeros(len(k))])
+
+    return cadquad.QuadMesh(
+        pts, quads, [0, 0], edge_nodes={1: np.array([0, 1, 2])}, curve_midpoints=bulge
+    )
+
+
+@pytest.mark.parametrize("serendipity", [True, False])
+def test_tight_curve_pulls_mid_side_nodes_just_enough(caplog, serendipity):
+    strip = bulging_strip(0.3)  # the curve runs through the quads: folded
+    raw = strip.elevated(serendipity=serendipity, min_jacobian_ratio=-np.inf)
     assert (dets_everywhere(raw) <= 0).any()
     with caplog.at_level(logging.WARNING, logger="cadquad"):
-        fixed = m.elevated()
-    assert fixed.moved_mid_nodes > 0
-    assert "moved toward the chord" in caplog.text
+        fixed = strip.elevated(serendipity=serendipity)
+    assert fixed.moved_mid_nodes == 2 and "2 boundary mid-side node(s) moved" in caplog.text
     d = dets_everywhere(fixed)
     assert (d.min(1) >= 0.0099 * d.max(1)).all()
-    # the moved nodes lie between the chord and the curve, the others on the curve
-    moved = np.flatnonzero(np.abs(fixed.points - raw.points).max(1) > 1e-12)
-    assert len(moved) == fixed.moved_mid_nodes
-    r_raw = np.hypot(*raw.points[moved, :2].T)
-    r_fix = np.hypot(*fixed.points[moved, :2].T)
-    assert (r_fix < r_raw).all() and (r_fix > 0.8).all()
-    assert (dets_everywhere(m.elevated(serendipity=False)) > 0).all()
+    # between the chord and the curve, and no nearer the chord than it must be: 1 %
+    # further toward the curve breaks the quad
+    mids = fixed.mid_nodes[:, 0]
+    y = fixed.points[mids, 1]
+    assert ((y > 0) & (y < 0.3)).all()
+    further = fixed.points.copy()
+    further[mids, 1] *= 1.01
+    if not serendipity:  # the centres follow their edges (Coons)
+        X = further[fixed.elements]
+        further[fixed.centre_nodes] = 0.5 * X[:, 4:8].sum(1) - 0.25 * X[:, :4].sum(1)
+    d2 = dets_everywhere(fixed.with_points(further))
+    assert (d2.min(1) < 0.01 * d2.max(1)).all()
+    # a gentle curve is left on the curve
+    assert bulging_strip(0.02).elevated(serendipity=serendipity).moved_mid_nodes == 0
+
+
+def test_thin_ring_on_a_coarse_circle_stays_valid():
+    ring = Point(0, 0).buffer(1.3, quad_segs=180).difference(Point(0, 0).buffer(1, quad_segs=180))
+    m = cadquad.mesh(ring, size=1.0, thin_features=False)
+    for serendipity in (True, False):
+        e = m.elevated(serendipity=serendipity)
+        d = dets_everywhere(e)
+        assert (d.min(1) >= 0.0099 * d.max(1)).all()
+        # unmoved boundary mid-side nodes are on the circles (within the 720-gon's sagitta)
+        on = e.boundary[e.mid_nodes]
+        r = np.hypot(*e.points[e.mid_nodes[on]][:, :2].T)
+        near = np.minimum(np.abs(r - 1), np.abs(r - 1.3))
+        assert np.count_nonzero(near > 1e-4) == e.moved_mid_nodes
 
 
 def test_smoothed_and_plot_keep_working(plate_mesh):
