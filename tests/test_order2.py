@@ -118,11 +118,16 @@ def test_mid_side_nodes_on_the_input_polyline(plate, plate_mesh):
     assert on_hole >= 8
 
 
-@pytest.mark.filterwarnings("ignore:cadquad meshes planar faces only")
-def test_cad_mid_side_nodes_on_the_true_circle():
+@pytest.fixture(scope="module")
+def cad_mesh():
+    """A 3 x 2 x 1 block with a round hole of radius 0.4, 8-node quads on its planar faces."""
     bd = pytest.importorskip("build123d")
-    part = bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2)
-    m = cadquad.mesh(part, size=0.2, order=2)
+    with pytest.warns(UserWarning, match="planar faces only"):
+        return cadquad.mesh(bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2), size=0.2, order=2)
+
+
+def test_cad_mid_side_nodes_on_the_true_circle(cad_mesh):
+    m = cad_mesh
     assert m.order == 2 and m.moved_mid_nodes == 0
     hole = 0
     for ids in m.edge_nodes.values():
@@ -323,3 +328,23 @@ def test_inp_types_must_match_the_order(plate_mesh, tmp_path):
         line for line in text.splitlines() if line.startswith("1, ") and line.count(",") == 8
     )
     assert [int(v) - 1 for v in row.split(",")[1:]] == m2.elements[0].tolist()
+
+
+def test_cad_shell_quad8_through_gmsh(cad_mesh, tmp_path):
+    gmsh = pytest.importorskip("gmsh")
+    m = cad_mesh
+    m.write(tmp_path / "shell.msh")
+    gmsh.initialize(["-noenv"])
+    try:
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.open(str(tmp_path / "shell.msh"))
+        types, tags, nodes = gmsh.model.mesh.getElements()
+        got = {int(t): len(g) for t, g in zip(types, tags)}
+        n_seg = sum((len(v) - 1) // 2 for v in m.edge_nodes.values())
+        assert got == {16: m.n_quads, 8: n_seg}
+        # every node once, on its entity: gmsh has them all
+        assert len(gmsh.model.mesh.getNodes()[0]) == m.n_points
+        faces = {t for d, t in gmsh.model.getEntities(2)}
+        assert faces == set(m.faces)
+    finally:
+        gmsh.finalize()
