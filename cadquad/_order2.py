@@ -244,6 +244,8 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
         sk = s[:, 0] * N + s[:, 1]
         j = np.minimum(np.searchsorted(keys, sk), len(keys) - 1)
         found = (keys[j] == sk) & (s[:, 0] != s[:, 1])
+        if not found.any():
+            continue  # an edge of faces that were not meshed (errors="skip")
         if not found.all():
             k = int(np.flatnonzero(~found)[0])
             raise ValueError(

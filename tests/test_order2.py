@@ -10,6 +10,7 @@ reader (gmsh, meshio, scikit-fem) reads the 8- and 9-node quads back.
 from __future__ import annotations
 
 import logging
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -208,6 +209,16 @@ def test_tight_curve_pulls_mid_side_nodes_just_enough(caplog, serendipity):
     assert (d2.min(1) < 0.01 * d2.max(1)).all()
     # a gentle curve is left on the curve
     assert bulging_strip(0.02).elevated(serendipity=serendipity).moved_mid_nodes == 0
+
+
+def test_edges_of_unmeshed_faces_are_dropped_and_broken_edges_named():
+    strip = bulging_strip(0.02)
+    # a CAD edge of failed faces only: its end nodes exist, its segment is no quad edge
+    orphan = replace(strip, edge_nodes={**strip.edge_nodes, 2: np.array([0, 5])})
+    assert set(orphan.elevated().edge_nodes) == {1}
+    broken = replace(strip, edge_nodes={1: np.array([0, 1, 5])})
+    with pytest.raises(ValueError, match="edge 1: its segment 1"):
+        broken.elevated()
 
 
 def test_thin_ring_on_a_coarse_circle_stays_valid():
