@@ -25,13 +25,17 @@ def ideal_valence(P, quads, fixed):
     """Ideal number of quads at each node: 4 inside, the boundary angle over π/2 on it."""
     n = len(P)
     ideal = np.full(n, 4, dtype=np.int64)
-    # boundary angle = sum of the quad corner angles at a fixed node
-    Q = P[quads]
-    e1 = np.roll(Q, -1, axis=1) - Q
-    e2 = np.roll(Q, 1, axis=1) - Q
-    ang = np.arctan2(e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0], (e1 * e2).sum(-1))
+    # boundary angle = sum of the quad corner angles at a fixed node (only those
+    # corners are measured: a large face has few)
+    fixed = np.asarray(fixed, dtype=bool)
+    q, c = np.nonzero(fixed[quads])
+    v = quads[q, c]
+    x = P[v]
+    e1 = P[quads[q, (c + 1) % 4]] - x
+    e2 = P[quads[q, (c + 3) % 4]] - x
+    ang = np.arctan2(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0], (e1 * e2).sum(-1))
     ang = np.where(ang < 0, ang + 2 * np.pi, ang)
-    theta = np.bincount(quads.ravel(), weights=ang.ravel(), minlength=n)
+    theta = np.bincount(v, weights=ang, minlength=n)
     bnd = np.round(theta / (np.pi / 2)).astype(np.int64)
     ideal[fixed] = np.maximum(bnd[fixed], 1)
     return ideal
