@@ -9,6 +9,7 @@ from dataclasses import replace
 import numpy as np
 
 from ._errors import CadquadError, MeshingError, TooManyElementsError
+from ._estimate import estimate_elements
 from ._face import FaceOptions, mesh_face_loops
 from ._features import ThinFeatureCap, point_caps, thin_feature_cap
 from ._geom2d import corner_jacobians
@@ -50,82 +51,6 @@ def face_options(**kw) -> FaceOptions:
         )
     split = SplitOptions(**{k: v for k, v in kw.items() if k in split_keys})
     return FaceOptions(split=split, **{k: v for k, v in kw.items() if k in face_keys})
-
-
-def _near_vertex(centres, verts, s):
-    """Cells (centre, side s) that contain a polygon vertex."""
-    if not len(centres):
-        return np.zeros(0, dtype=bool)
-    out = np.zeros(len(centres), dtype=bool)
-    for start in range(0, len(verts), 2048):
-        v = verts[start : start + 2048]
-        d = np.abs(centres[:, None, :] - v[None, :, :]).max(-1)
-        out |= (d <= 0.5 * s).any(1)
-    return out
-
-
-def estimate_elements(polygons, size, budget: int = 60_000) -> float:
-    """∫ dA / h² over the polygons, by adaptive cells (the element-count guard).
-
-    A 48 × 48 grid of cells over each polygon is refined (up to ten times)
-    wherever the size at the cell centre or at a polygon vertex inside the
-    cell is below half the cell: a size that is tiny only near one corner is
-    found as surely as a uniformly tiny one. At most ``budget`` size
-    evaluations per polygon.
-    """
-    import shapely
-
-    total = 0.0
-    for poly in polygons:
-        if size.constant is not None:
-            total += poly.area / size.constant**2
-            continue
-        x0, y0, x1, y1 = poly.bounds
-        verts = np.concatenate(
-            [np.asarray(r.coords)[:-1] for r in (poly.exterior, *poly.interiors)]
-        )
-        hv = size(verts)
-        s = max(x1 - x0, y1 - y0) / 48.0
-        gx, gy = np.meshgrid(x0 + s * (np.arange(48) + 0.5), y0 + s * (np.arange(48) + 0.5))
-        centres = np.column_stack([gx.ravel(), gy.ravel()])
-        used = len(verts)
-        est = 0.0
-        for depth in range(11):
-            # the size is evaluated inside the domain only (a user's field may be
-            # undefined in a hole); cells centred outside count for nothing
-            inside = shapely.contains_xy(poly, centres[:, 0], centres[:, 1])
-            centres = centres[inside | _near_vertex(centres, verts, s)]
-            if not len(centres):
-                break
-            h = size(centres)
-            used += len(centres)
-            # the smallest size the cell is known to contain: its centre or a vertex in it
-            cell = np.floor((verts - (centres.min(0) - s / 2)) / s).astype(np.int64)
-            key = {
-                tuple(k): i
-                for i, k in enumerate(
-                    np.floor((centres - (centres.min(0) - s / 2)) / s).astype(np.int64).tolist()
-                )
-            }
-            hmin = h.copy()
-            for (cx, cy), hvk in zip(cell.tolist(), hv):
-                i = key.get((cx, cy))
-                if i is not None:
-                    hmin[i] = min(hmin[i], hvk)
-            refine = hmin < 0.5 * s
-            if depth == 10 or used + 4 * refine.sum() > budget:
-                refine[:] = False
-            keep = ~refine
-            inside = shapely.contains_xy(poly, centres[keep, 0], centres[keep, 1])
-            est += float(np.sum(inside * s * s / h[keep] ** 2))
-            if not refine.any():
-                break
-            c = centres[refine]
-            q = s / 4
-            centres = np.concatenate([c + [-q, -q], c + [q, -q], c + [-q, q], c + [q, q]])
-            s = s / 2
-        total += est
-    return total
 
 
 def mesh(

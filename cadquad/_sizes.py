@@ -60,12 +60,21 @@ class BoundarySizes:
     def __call__(self, points: np.ndarray) -> np.ndarray:
         q = np.asarray(points, dtype=np.float64)[:, :2]
         out = np.empty(len(q))
-        for start in range(0, len(q), 4096):
-            blk = q[start : start + 4096]
-            d2 = ((blk[:, None, :] - self.points[None, :, :]) ** 2).sum(-1)
+        px, py = self.points[:, 0], self.points[:, 1]
+        # blocks of about a million point pairs, one coordinate at a time (an
+        # axis of length 2 is the slowest thing numpy can sum over)
+        step = max(1, (1 << 20) // max(len(px), 1))
+        for start in range(0, len(q), step):
+            blk = q[start : start + step]
+            dx = blk[:, 0:1] - px
+            d2 = dx * dx
+            dx = np.subtract(blk[:, 1:2], py, out=dx)
+            d2 += dx * dx
             exact = d2 < 1e-24
-            w = 1.0 / np.maximum(d2, 1e-24)
-            w[exact.any(1)] = exact[exact.any(1)]
+            w = np.divide(1.0, np.maximum(d2, 1e-24, out=d2), out=d2)
+            on = exact.any(1)
+            if on.any():
+                w[on] = exact[on]
             out[start : start + len(blk)] = (w @ self.sizes) / w.sum(1)
         return out
 
@@ -107,8 +116,7 @@ class BackgroundMesh:
         self.points = pts[:, :2].copy()
         self.triangles = tri.astype(np.int64)
         self.sizes = vals.copy()
-        polys = shapely.polygons(self.points[self.triangles])
-        self._tri_tree = shapely.STRtree(polys)
+        self._buckets = _TriangleBuckets(self.points, self.triangles)
         self._node_tree = shapely.STRtree(shapely.points(self.points))
 
     @classmethod
@@ -125,30 +133,86 @@ class BackgroundMesh:
     def __call__(self, points: np.ndarray) -> np.ndarray:
         q = np.asarray(points, dtype=np.float64)[:, :2]
         out = np.full(len(q), np.nan)
-        geoms = shapely.points(q)
-        qi, ti = self._tri_tree.query(geoms, predicate="intersects")
+        qi, ti, l1, l2 = self._buckets.locate(q)
         if len(qi):
-            p = self.points[self.triangles[ti]]  # (k, 3, 2)
             v = self.sizes[self.triangles[ti]]
-            d1 = p[:, 1] - p[:, 0]
-            d2 = p[:, 2] - p[:, 0]
-            r = q[qi] - p[:, 0]
-            det = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
-            det = np.where(det == 0, 1e-300, det)
-            l1 = (r[:, 0] * d2[:, 1] - r[:, 1] * d2[:, 0]) / det
-            l2 = (d1[:, 0] * r[:, 1] - d1[:, 1] * r[:, 0]) / det
-            l1 = np.clip(l1, 0, 1)
-            l2 = np.clip(l2, 0, 1 - l1)
             val = v[:, 0] * (1 - l1 - l2) + v[:, 1] * l1 + v[:, 2] * l2
             out[qi] = val  # last hit wins; on shared edges all hits agree
         miss = np.isnan(out)
         if miss.any():
-            nearest = self._node_tree.query_nearest(geoms[miss], return_distance=False)
+            nearest = self._node_tree.query_nearest(shapely.points(q[miss]), return_distance=False)
             # query_nearest returns (2, k): [input index, tree index]; keep one per input
             qidx, nidx = nearest
             first = np.unique(qidx, return_index=True)[1]
             out[np.flatnonzero(miss)[qidx[first]]] = self.sizes[nidx[first]]
         return out
+
+
+class _TriangleBuckets:
+    """Point location in a triangulation by a uniform grid of buckets (beyond the paper).
+
+    Each triangle is listed in every bucket its bounding box overlaps (about
+    one triangle per bucket on average); a point is tested against the
+    triangles of its bucket only, all points at once. It replaces an R-tree
+    of shapely triangles (a GEOS predicate per candidate), which cost more
+    than the mesh itself on a face of 25,000 quads. A point counts as inside
+    a triangle when its barycentric coordinates are at least ``-EPS`` (a
+    point on a shared side is inside both); those coordinates are clipped
+    to the triangle as before, so a point within rounding of the mesh's
+    outer boundary gets the clipped linear value instead of its nearest
+    node's (the two differ by rounding).
+    """
+
+    EPS = 1e-12
+
+    def __init__(self, points: np.ndarray, triangles: np.ndarray):
+        self.p0 = points[triangles[:, 0]]
+        self.d1 = points[triangles[:, 1]] - self.p0
+        self.d2 = points[triangles[:, 2]] - self.p0
+        det = self.d1[:, 0] * self.d2[:, 1] - self.d1[:, 1] * self.d2[:, 0]
+        self.det = np.where(det == 0, 1e-300, det)
+        tp = points[triangles]
+        lo, hi = tp.min(1), tp.max(1)
+        self.lo = lo.min(0) if len(lo) else np.zeros(2)
+        span = np.maximum((hi.max(0) if len(hi) else np.ones(2)) - self.lo, 1e-300)
+        n = max(len(triangles), 1)
+        self.cell = float(np.sqrt(span[0] * span[1] / n)) or float(span.max() / np.sqrt(n))
+        self.shape = np.minimum(np.ceil(span / self.cell).astype(np.int64) + 1, 1 << 15)
+        i0 = self._index(lo)
+        i1 = self._index(hi)
+        nx, ny = i1[:, 0] - i0[:, 0] + 1, i1[:, 1] - i0[:, 1] + 1
+        count = nx * ny
+        tri = np.repeat(np.arange(len(triangles)), count)
+        k = np.arange(len(tri)) - np.repeat(np.cumsum(count) - count, count)
+        ix = np.repeat(i0[:, 0], count) + k // np.repeat(ny, count)
+        iy = np.repeat(i0[:, 1], count) + k % np.repeat(ny, count)
+        bucket = ix * self.shape[1] + iy
+        order = np.argsort(bucket, kind="stable")
+        self.members = tri[order]
+        self.start = np.searchsorted(bucket[order], np.arange(self.shape[0] * self.shape[1] + 1))
+
+    def _index(self, xy: np.ndarray) -> np.ndarray:
+        ij = np.floor((xy - self.lo) / self.cell).astype(np.int64)
+        return np.minimum(np.maximum(ij, 0), self.shape - 1)
+
+    def locate(self, q: np.ndarray):
+        """``(point, triangle, l1, l2)`` of every point-in-triangle hit (clipped barycentrics)."""
+        ij = self._index(q)
+        b = ij[:, 0] * self.shape[1] + ij[:, 1]
+        a, count = self.start[b], self.start[b + 1] - self.start[b]
+        qi = np.repeat(np.arange(len(q)), count)
+        ti = self.members[
+            np.repeat(a, count) + np.arange(len(qi)) - np.repeat(np.cumsum(count) - count, count)
+        ]
+        d1, d2, det = self.d1[ti], self.d2[ti], self.det[ti]
+        r = q[qi] - self.p0[ti]
+        l1 = (r[:, 0] * d2[:, 1] - r[:, 1] * d2[:, 0]) / det
+        l2 = (d1[:, 0] * r[:, 1] - d1[:, 1] * r[:, 0]) / det
+        hit = (l1 >= -self.EPS) & (l2 >= -self.EPS) & (l1 + l2 <= 1 + self.EPS)
+        qi, ti, l1, l2 = qi[hit], ti[hit], l1[hit], l2[hit]
+        l1 = np.clip(l1, 0, 1)
+        l2 = np.clip(l2, 0, 1 - l1)
+        return qi, ti, l1, l2
 
 
 SizeLike = Union[float, int, Callable[[np.ndarray], np.ndarray], BoundarySizes, BackgroundMesh]  # noqa: UP007 (runtime alias on py3.10)
