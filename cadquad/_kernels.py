@@ -53,6 +53,8 @@ _PUBLIC = (
     "swap_pass",
     "lookahead",
     "glide",
+    "shepard",
+    "locate_linear",
 )
 
 

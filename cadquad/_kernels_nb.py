@@ -2141,3 +2141,52 @@ def lookahead(P, quads, val, ideal, fix, cg, max_passes, slack, extra):
         stamp += 1
         visit = np.sort(_l_grow(quads, inc, cnt, grown, mark, stamp))
     return True, alive
+
+
+@nb.njit(cache=True)
+def shepard(qx, qy, px, py, s):
+    """Reference: ``_sizes.BoundarySizes.__call__`` (inverse-distance-squared weights)."""
+    out = np.empty(qx.shape[0])
+    for i in range(qx.shape[0]):
+        num = 0.0
+        den = 0.0
+        hit = 0.0
+        hsum = 0.0
+        for k in range(px.shape[0]):
+            dx = qx[i] - px[k]
+            dy = qy[i] - py[k]
+            d2 = dx * dx + dy * dy
+            w = 1.0 / max(d2, 1e-24)
+            num += w * s[k]
+            den += w
+            if d2 < 1e-24:
+                hit += 1.0
+                hsum += s[k]
+        out[i] = hsum / hit if hit > 0 else num / den
+    return out
+
+
+@nb.njit(cache=True)
+def locate_linear(qx, qy, lo0, lo1, cell, n0, n1, start, members, p0, d1, d2, det, v, eps):
+    """Reference: ``_sizes._TriangleBuckets.locate`` and the linear value of its last hit.
+
+    NaN where no triangle holds the point (the caller takes the nearest node there).
+    """
+    out = np.full(qx.shape[0], np.nan)
+    for i in range(qx.shape[0]):
+        fi = np.floor((qx[i] - lo0) / cell)
+        fj = np.floor((qy[i] - lo1) / cell)
+        bi = min(max(int(fi), 0), n0 - 1) if fi == fi else 0
+        bj = min(max(int(fj), 0), n1 - 1) if fj == fj else 0
+        b = bi * n1 + bj
+        for m in range(start[b], start[b + 1]):
+            t = members[m]
+            rx = qx[i] - p0[t, 0]
+            ry = qy[i] - p0[t, 1]
+            l1 = (rx * d2[t, 1] - ry * d2[t, 0]) / det[t]
+            l2 = (d1[t, 0] * ry - d1[t, 1] * rx) / det[t]
+            if l1 >= -eps and l2 >= -eps and l1 + l2 <= 1 + eps:
+                l1 = min(max(l1, 0.0), 1.0)
+                l2 = min(max(l2, 0.0), 1.0 - l1)
+                out[i] = v[t, 0] * (1 - l1 - l2) + v[t, 1] * l1 + v[t, 2] * l2
+    return out

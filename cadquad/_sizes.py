@@ -59,24 +59,30 @@ class BoundarySizes:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         q = np.asarray(points, dtype=np.float64)[:, :2]
-        out = np.empty(len(q))
-        px, py = self.points[:, 0], self.points[:, 1]
-        # blocks of about a million point pairs, one coordinate at a time (an
-        # axis of length 2 is the slowest thing numpy can sum over)
-        step = max(1, (1 << 20) // max(len(px), 1))
-        for start in range(0, len(q), step):
-            blk = q[start : start + step]
-            dx = blk[:, 0:1] - px
-            d2 = dx * dx
-            dx = np.subtract(blk[:, 1:2], py, out=dx)
-            d2 += dx * dx
+        qx, qy = np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
+        px, py = self.points[:, 0].copy(), self.points[:, 1].copy()
+        kernels = _loaded_kernels()
+        if kernels is not None:
+            return kernels.shepard(qx, qy, px, py, self.sizes)
+        # one prescribed point at a time over all query points, in the kernel's
+        # order (so both give the same sizes, bit for bit)
+        num, den = np.zeros(len(q)), np.zeros(len(q))
+        hit, hsum = np.zeros(len(q)), np.zeros(len(q))
+        d2, t = np.empty(len(q)), np.empty(len(q))
+        for k, sk in enumerate(self.sizes.tolist()):
+            np.subtract(qx, px[k], out=d2)
+            np.multiply(d2, d2, out=d2)
+            np.subtract(qy, py[k], out=t)
+            d2 += np.multiply(t, t, out=t)
             exact = d2 < 1e-24
-            w = np.divide(1.0, np.maximum(d2, 1e-24, out=d2), out=d2)
-            on = exact.any(1)
-            if on.any():
-                w[on] = exact[on]
-            out[start : start + len(blk)] = (w @ self.sizes) / w.sum(1)
-        return out
+            if exact.any():
+                hit += exact
+                hsum[exact] += sk
+            np.divide(1.0, np.maximum(d2, 1e-24, out=t), out=t)
+            den += t
+            num += np.multiply(t, sk, out=t)
+        on = hit > 0
+        return np.where(on, hsum / np.where(on, hit, 1.0), num / np.where(on, 1.0, den))
 
 
 class BackgroundMesh:
@@ -117,6 +123,7 @@ class BackgroundMesh:
         self.triangles = tri.astype(np.int64)
         self.sizes = vals.copy()
         self._buckets = _TriangleBuckets(self.points, self.triangles)
+        self._tri_sizes = np.ascontiguousarray(self.sizes[self.triangles])
         self._node_tree = shapely.STRtree(shapely.points(self.points))
 
     @classmethod
@@ -132,12 +139,32 @@ class BackgroundMesh:
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         q = np.asarray(points, dtype=np.float64)[:, :2]
-        out = np.full(len(q), np.nan)
-        qi, ti, l1, l2 = self._buckets.locate(q)
-        if len(qi):
-            v = self.sizes[self.triangles[ti]]
-            val = v[:, 0] * (1 - l1 - l2) + v[:, 1] * l1 + v[:, 2] * l2
-            out[qi] = val  # last hit wins; on shared edges all hits agree
+        kernels = _loaded_kernels()
+        if kernels is not None:
+            b = self._buckets
+            out = kernels.locate_linear(
+                np.ascontiguousarray(q[:, 0]),
+                np.ascontiguousarray(q[:, 1]),
+                float(b.lo[0]),
+                float(b.lo[1]),
+                b.cell,
+                int(b.shape[0]),
+                int(b.shape[1]),
+                b.start,
+                b.members,
+                b.p0,
+                b.d1,
+                b.d2,
+                b.det,
+                self._tri_sizes,
+                b.EPS,
+            )
+        else:
+            out = np.full(len(q), np.nan)
+            qi, ti, l1, l2 = self._buckets.locate(q)
+            v = self._tri_sizes[ti]
+            # the last hit wins (as the kernel); on shared sides all hits agree
+            out[qi] = v[:, 0] * (1 - l1 - l2) + v[:, 1] * l1 + v[:, 2] * l2
         miss = np.isnan(out)
         if miss.any():
             nearest = self._node_tree.query_nearest(shapely.points(q[miss]), return_distance=False)
@@ -192,8 +219,7 @@ class _TriangleBuckets:
         self.start = np.searchsorted(bucket[order], np.arange(self.shape[0] * self.shape[1] + 1))
 
     def _index(self, xy: np.ndarray) -> np.ndarray:
-        ij = np.floor((xy - self.lo) / self.cell).astype(np.int64)
-        return np.minimum(np.maximum(ij, 0), self.shape - 1)
+        return np.clip(np.floor((xy - self.lo) / self.cell), 0, self.shape - 1).astype(np.int64)
 
     def locate(self, q: np.ndarray):
         """``(point, triangle, l1, l2)`` of every point-in-triangle hit (clipped barycentrics)."""
@@ -288,6 +314,13 @@ class SizeFunction:
             )
         _check_sizes(vals, model, "the size field", index=False)
         return vals
+
+
+def _loaded_kernels():
+    """The numba kernels if this process has loaded them already (never loads them)."""
+    from . import _kernels
+
+    return _kernels._KERNELS
 
 
 def _lift(xy: np.ndarray) -> np.ndarray:

@@ -6,8 +6,9 @@ the real pipeline, so every kernel is compiled with the argument types the
 pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
-calls directly). While it runs, a lock file in the temporary directory holds
-its pid, so a second run of cadquad waits for it instead of compiling again.
+calls directly), and the size fields' kernels. While it runs, a lock file
+in the temporary directory holds its pid, so a second run of cadquad waits
+for it instead of compiling again.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ def warm_up() -> None:
     from shapely.geometry import Point, Polygon, box
 
     from ._api import mesh
+    from ._sizes import BackgroundMesh, BoundarySizes
 
     graded = box(0, 0, 1, 0.4).difference(Point(0.7, 0.2).buffer(0.08))
     mesh(graded, size=lambda p: 0.02 + 0.15 * p[:, 1], compiled=True)
@@ -31,6 +33,10 @@ def warm_up() -> None:
     t = np.linspace(0, 2 * np.pi, 15)[:-1]
     r = np.where(np.arange(14) % 2, 0.35, 1.0)
     mesh(Polygon(np.column_stack([r * np.cos(t), r * np.sin(t)])), size=0.08, compiled=True)
+    # the size fields' kernels (used once this process has the kernels loaded)
+    q = np.array([[0.2, 0.1], [0.5, 0.5]])
+    BoundarySizes([[0, 0], [1, 0]], [0.1, 0.2])(q)
+    BackgroundMesh([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], [0.1, 0.2, 0.3])(q)
 
 
 def main() -> None:

@@ -247,3 +247,35 @@ def test_lookahead_kernel_moved_on_most_random_domains():
     if len(_LOOKAHEAD_MOVES) < 10:
         pytest.skip("the random-domain test did not run first")
     assert sum(_LOOKAHEAD_MOVES) >= len(_LOOKAHEAD_MOVES) / 3, _LOOKAHEAD_MOVES
+
+
+def _field_both_ways(monkeypatch, field, q):
+    import cadquad._sizes as sizes
+
+    monkeypatch.setattr(sizes, "_loaded_kernels", lambda: None)
+    ref = field(q)
+    monkeypatch.setattr(sizes, "_loaded_kernels", get_kernels)
+    return ref, field(q)
+
+
+def test_boundary_sizes_kernel_matches_reference(monkeypatch):
+    import cadquad
+
+    rng = np.random.default_rng(11)
+    pts = rng.random((97, 2))
+    bs = cadquad.BoundarySizes(pts, 0.01 + rng.random(97))
+    q = np.concatenate([rng.uniform(-0.5, 1.5, (3000, 2)), pts[:20], pts[:3]])
+    ref, fast = _field_both_ways(monkeypatch, bs, q)
+    np.testing.assert_array_equal(ref, fast)
+
+
+def test_background_mesh_kernel_matches_reference(monkeypatch):
+    import cadquad
+
+    rng = np.random.default_rng(12)
+    m = cadquad.mesh(CATALOGUE["plate_two_holes_coarse"].geometry, size=0.08)
+    bg = cadquad.BackgroundMesh.from_mesh(m, 0.01 + rng.random(len(m.points)))
+    P = np.asarray(m.points)[:, :2]
+    q = np.concatenate([rng.uniform(-0.5, 2.5, (4000, 2)), P, P[m.quads].mean(1)])
+    ref, fast = _field_both_ways(monkeypatch, bg, q)
+    np.testing.assert_array_equal(ref, fast)
