@@ -3,6 +3,7 @@
     python benchmarks/speed.py               # 3 alternating repeats, medians
     python benchmarks/speed.py --repeats 5
     python benchmarks/speed.py --quick       # 4x coarser sizes, 1 repeat (smoke run)
+    python benchmarks/speed.py --only sizes  # one table: faces, sizes, comb or part
 
 Single faces: the dock basin at h = 0.02, the two-hole plate at h = 0.0088 and
 the gear at h = 0.0101 (each about 25,000 quads). cadquad and gmsh run
@@ -10,10 +11,13 @@ alternately (cadquad first on even repeats, gmsh first on odd ones) so that a
 slow phase of the machine hurts both alike; the table gives medians and the
 ratio cadquad / gmsh (above 1: cadquad is slower).
 
-Size fields: the dock at h = 0.02 given as a constant, as a Python callable,
-as ``BoundarySizes`` and as a ``BackgroundMesh`` (each returning 0.02
-everywhere), so every row makes the same mesh and the ratio to the constant
-row is what the size field costs.
+Size fields: the dock at h = 0.02 (submapped) and the two-hole plate at
+h = 0.0088 (the general pipeline) given as a constant, as a Python callable,
+as ``BoundarySizes`` at the face's vertices and as a ``BackgroundMesh`` (each
+giving h everywhere), so every row asks for the same mesh and the ratio to
+the constant row is what the size field costs (on the dock the mesh is the
+same; on the plate a variable size integrates h along each splitting line
+from a sampled lattice, which can place a line's nodes differently).
 
 The comb from STEP: the dock face written to a STEP file (build123d), meshed
 from the file by ``cadquad.mesh(path, size=callable)`` and by gmsh
@@ -112,14 +116,18 @@ class _Flat:
         return np.full(len(p), self.h)
 
 
-def size_fields(repeats: int, scale: float) -> None:
+#: (catalogue domain, size) of the size-field table: the submapped dock and a face
+#: of the general pipeline (the two-hole plate, 1,446 boundary vertices)
+SIZE_FIELD_FACES = (("dock", 0.02), ("plate_two_holes", 0.0088))
+
+
+def _flat_fields(g, h):
+    """The size ``h`` everywhere, four ways: constant, callable, BoundarySizes, BackgroundMesh."""
     import numpy as np
 
     import cadquad
 
-    g = CATALOGUE["dock"].geometry
-    h = 0.02 * scale
-    ext = np.asarray(g.exterior.coords)[:-1]
+    verts = np.concatenate([np.asarray(r.coords)[:-1] for r in (g.exterior, *g.interiors)])
     x0, y0, x1, y1 = g.bounds
     gx, gy = np.meshgrid(np.linspace(x0, x1, 31), np.linspace(y0, y1, 31))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
@@ -127,30 +135,49 @@ def size_fields(repeats: int, scale: float) -> None:
     tri = np.concatenate(
         [np.column_stack([a, a + 1, a + 32]), np.column_stack([a, a + 32, a + 31])]
     )
-    cases = [
+    return [
         ("constant", h),
         ("callable", _Flat(h)),
-        ("BoundarySizes", cadquad.BoundarySizes(ext, np.full(len(ext), h))),
-        ("BackgroundMesh", cadquad.BackgroundMesh(pts, tri, np.full(len(pts), h))),
+        (
+            f"BoundarySizes ({len(verts)} vertices)",
+            cadquad.BoundarySizes(verts, np.full(len(verts), h)),
+        ),
+        (
+            "BackgroundMesh (1,800 triangles)",
+            cadquad.BackgroundMesh(pts, tri, np.full(len(pts), h)),
+        ),
     ]
-    print(f"### Size fields (dock, h = {h:g} everywhere)\n")
-    print("| size | quads | median s | CPU s | ratio to constant |\n|---|---:|---:|---:|---:|")
-    times = {name: [] for name, _ in cases}
-    cpus = {name: [] for name, _ in cases}
-    quads = {}
-    for _ in range(repeats):
-        for name, size in cases:
-            m, t, c = timed_cpu(cadquad.mesh, g, size=size)
-            times[name].append(t)
-            cpus[name].append(c)
-            quads[name] = m.n_quads
-    base = median(times["constant"])
-    for name, _ in cases:
-        t = median(times[name])
-        print(
-            f"| {name} | {quads[name]} | {fmt(t, '.2f')} | {fmt(median(cpus[name]), '.2f')} "
-            f"| {fmt(_ratio(t, base), '.2f')} |"
-        )
+
+
+def size_fields(repeats: int, scale: float) -> None:
+    import cadquad
+
+    print("### Size fields (h everywhere, given four ways)\n")
+    print(
+        "| face | size | quads | median s | CPU s | ratio to constant | CPU ratio |"
+        "\n|---|---|---:|---:|---:|---:|---:|"
+    )
+    for name, h in SIZE_FIELD_FACES:
+        g = CATALOGUE[name].geometry
+        h = h * scale
+        cases = _flat_fields(g, h)
+        times = {label: [] for label, _ in cases}
+        cpus = {label: [] for label, _ in cases}
+        quads = {}
+        for _ in range(repeats):
+            for label, size in cases:  # interleaved, so a slow phase hurts every row
+                m, t, c = timed_cpu(cadquad.mesh, g, size=size)
+                times[label].append(t)
+                cpus[label].append(c)
+                quads[label] = m.n_quads
+        base, cbase = median(times["constant"]), median(cpus["constant"])
+        for label, _ in cases:
+            t, c = median(times[label]), median(cpus[label])
+            print(
+                f"| {name} h={h:g} | {label} | {quads[label]} | {fmt(t, '.2f')} | {fmt(c, '.2f')} "
+                f"| {fmt(_ratio(t, base), '.2f')} | {fmt(_ratio(c, cbase), '.2f')} |",
+                flush=True,
+            )
     print()
 
 
@@ -271,6 +298,11 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="4x coarser sizes, one repeat")
     ap.add_argument("--part-size", type=float, default=0.04, help="h on the multi-face part")
     ap.add_argument("--no-part", action="store_true")
+    ap.add_argument(
+        "--only",
+        choices=("faces", "sizes", "comb", "part"),
+        help="run one table only (single faces, size fields, the comb from STEP, the part)",
+    )
     args = ap.parse_args(argv)
     scale = 4.0 if args.quick else 1.0
     repeats = 1 if args.quick else args.repeats
@@ -278,11 +310,15 @@ def main(argv=None) -> int:
     warm_up()  # one-time costs (imports, numba's kernels) stay out of the table
     print("## Speed: cadquad vs gmsh\n")
     print(machine_header() + "\n")
-    single_faces(repeats, scale)
-    size_fields(repeats, scale)
-    comb_from_step(repeats, scale)
-    if not args.no_part:
-        multi_face(args.part_size * scale, repeats)
+    tables = {
+        "faces": lambda: single_faces(repeats, scale),
+        "sizes": lambda: size_fields(repeats, scale),
+        "comb": lambda: comb_from_step(repeats, scale),
+        "part": lambda: multi_face(args.part_size * scale, repeats),
+    }
+    for name, table in tables.items():
+        if (args.only or name) == name and not (name == "part" and args.no_part):
+            table()
     return 0
 
 

@@ -8,7 +8,8 @@ with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
 calls directly), and the size fields' kernels. While it runs, a lock file
 in the temporary directory holds its pid, so a second run of cadquad waits
-for it instead of compiling again.
+for it instead of compiling again. It runs at a lower priority (``nice``),
+so the run that started it keeps the CPU it needs.
 """
 
 from __future__ import annotations
@@ -39,7 +40,17 @@ def warm_up() -> None:
     BackgroundMesh([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], [0.1, 0.2, 0.3])(q)
 
 
+#: niceness of the warm-up: it yields the CPU to the run that started it
+NICE = 10
+
+
 def main() -> None:
+    try:
+        # on a 2-core machine the compile (a minute of CPU) would otherwise slow
+        # down the mesh it was started for, which meanwhile runs on the reference
+        os.nice(NICE)
+    except (AttributeError, OSError):
+        pass  # no nice on this platform: compile at normal priority
     try:
         warm_up()
     finally:

@@ -228,7 +228,8 @@ def test_cold_cache_compiles_in_the_background(monkeypatch, caplog, tmp_path):
         assert kernels_mod.auto_kernels(500) is None  # cold: compiling elsewhere
         assert kernels_mod.auto_kernels(500) is None  # still compiling
     assert len(started) == 1 and started[0][-1] == "cadquad._warmup"
-    assert sum("background" in r.getMessage() for r in caplog.records) == 1
+    told = [r.getMessage() for r in caplog.records if "background" in r.getMessage()]
+    assert len(told) == 1 and "about a minute" in told[0]  # what happens, and how long
     assert lock.read_text() == str(os.getpid())  # a second run would wait for this one
     monkeypatch.setattr(kernels_mod, "_WARMUP", None)
     kernels_mod._start_warmup()  # ... as this one does: no second compile
@@ -236,6 +237,20 @@ def test_cold_cache_compiles_in_the_background(monkeypatch, caplog, tmp_path):
     monkeypatch.setattr(kernels_mod, "_WARMUP", proc)
     proc.done = True
     assert kernels_mod.auto_kernels(10) is not None  # done: the cached kernels load
+
+
+def test_warmup_yields_the_cpu_and_frees_its_lock(monkeypatch, tmp_path):
+    from cadquad import _warmup
+
+    lock = tmp_path / "warmup.lock"
+    lock.write_text("1")
+    niced, ran = [], []
+    monkeypatch.setattr(_warmup.os, "nice", lambda n: niced.append(n))
+    monkeypatch.setattr(_warmup, "warm_up", lambda: ran.append(niced[:]))
+    monkeypatch.setattr(kernels_mod, "_lock_path", lambda: str(lock))
+    _warmup.main()
+    assert ran == [[_warmup.NICE]] and _warmup.NICE > 0  # lowered before compiling
+    assert not lock.exists()
 
 
 def test_meshing_while_compiling_gives_the_reference_mesh(monkeypatch):
