@@ -53,6 +53,8 @@ class BoundarySizes:
             raise SizeError(f"BoundarySizes points must be (K, 2) or (K, 3), got {pts.shape}")
         if len(pts) != len(vals):
             raise SizeError(f"len(points) = {len(pts)}, but len(sizes) = {len(vals)}")
+        if not len(vals):
+            raise SizeError("BoundarySizes needs at least one point with its size")
         _check_sizes(vals, pts, "BoundarySizes")
         self.points = pts[:, :2].copy()
         self.sizes = vals.copy()
@@ -64,25 +66,29 @@ class BoundarySizes:
         kernels = _loaded_kernels()
         if kernels is not None:
             return kernels.shepard(qx, qy, px, py, self.sizes)
-        # one prescribed point at a time over all query points, in the kernel's
-        # order (so both give the same sizes, bit for bit)
-        num, den = np.zeros(len(q)), np.zeros(len(q))
-        hit, hsum = np.zeros(len(q)), np.zeros(len(q))
-        d2, t = np.empty(len(q)), np.empty(len(q))
-        for k, sk in enumerate(self.sizes.tolist()):
-            np.subtract(qx, px[k], out=d2)
-            np.multiply(d2, d2, out=d2)
-            np.subtract(qy, py[k], out=t)
-            d2 += np.multiply(t, t, out=t)
+        # blocks of about half a million point pairs, one coordinate at a time (an
+        # axis of length 2 is the slowest thing numpy sums over); the sums over the
+        # prescribed points are sequential (cumsum), in the kernel's order, so both
+        # give the same sizes, bit for bit
+        out = np.empty(len(q))
+        step = max(1, (1 << 19) // max(len(px), 1))
+        for a in range(0, len(q), step):
+            bx, by = qx[a : a + step, None], qy[a : a + step, None]
+            dx = bx - px
+            d2 = dx * dx
+            dy = np.subtract(by, py, out=dx)
+            d2 += dy * dy
             exact = d2 < 1e-24
-            if exact.any():
-                hit += exact
-                hsum[exact] += sk
-            np.divide(1.0, np.maximum(d2, 1e-24, out=t), out=t)
-            den += t
-            num += np.multiply(t, sk, out=t)
-        on = hit > 0
-        return np.where(on, hsum / np.where(on, hit, 1.0), num / np.where(on, 1.0, den))
+            w = np.divide(1.0, np.maximum(d2, 1e-24), out=dx)
+            den = np.cumsum(w, axis=1)[:, -1]
+            num = np.cumsum(np.multiply(w, self.sizes, out=w), axis=1)[:, -1]
+            val = num / den
+            hit = exact.sum(1)
+            on = np.flatnonzero(hit)
+            if len(on):  # at a prescribed point: its value (the mean of coincident ones)
+                val[on] = np.cumsum(np.where(exact[on], self.sizes, 0.0), axis=1)[:, -1] / hit[on]
+            out[a : a + len(bx)] = val
+        return out
 
 
 class BackgroundMesh:

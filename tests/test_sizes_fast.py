@@ -123,3 +123,8 @@ def test_boundary_sizes_blocks_match_the_all_pairs_formula():
     ref = (w @ vals) / w.sum(1)
     ref[-50:] = vals[:50]  # at a prescribed point: its own value
     np.testing.assert_allclose(bs(q), ref, rtol=1e-12, atol=0)
+
+
+def test_boundary_sizes_without_points_is_refused():
+    with pytest.raises(cadquad.CadquadError, match="at least one point"):
+        cadquad.BoundarySizes(np.zeros((0, 2)), [])
