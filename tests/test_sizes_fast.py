@@ -119,8 +119,9 @@ def test_boundary_sizes_blocks_match_the_all_pairs_formula():
     bs = cadquad.BoundarySizes(pts, vals)
     q = np.concatenate([rng.uniform(-0.5, 1.5, (7000, 2)), pts[:50]])
     d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
-    w = 1.0 / d2
-    ref = (w @ vals) / w.sum(1)
+    with np.errstate(divide="ignore", invalid="ignore"):  # at a prescribed point: set below
+        w = 1.0 / d2
+        ref = (w @ vals) / w.sum(1)
     ref[-50:] = vals[:50]  # at a prescribed point: its own value
     np.testing.assert_allclose(bs(q), ref, rtol=1e-12, atol=0)
 
