@@ -23,6 +23,7 @@ Go-beyond-the-paper choices, all documented where they act:
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -144,9 +145,17 @@ class _Nodes:
         return np.arange(n0, n0 + k)
 
 
+#: the C library's atan2, element by element: numpy's own arctan2 (SIMD) differs
+#: from it in the last bit for about 7 % of arguments, and the compiled kernels
+#: (numba) call the C library; near-equal candidate lines would then be ranked
+#: apart differently by the two paths, which must make the same mesh
+_libm_atan2 = np.frompyfunc(math.atan2, 2, 1)
+
+
 def _ccw_angle(ux, uy, vx, vy):
     """Counter-clockwise angle from u to v in [0, 2π)."""
-    a = np.arctan2(ux * vy - uy * vx, ux * vx + uy * vy)
+    a = _libm_atan2(ux * vy - uy * vx, ux * vx + uy * vy)
+    a = np.asarray(a, dtype=np.float64)
     return np.where(a < 0, a + TWO_PI, a)
 
 
