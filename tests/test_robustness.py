@@ -145,8 +145,8 @@ def test_many_random_domains(family):
         seen.append(stats)
         worst[0] = min(worst[0], stats["sj_min"])
         rec = {"run": "slow", "family": family, "ok": True, "note": case.note, **stats}
-        if stats["sj_min"] < 0.05:  # keep the case of poor meshes for a reproducer
-            rec["case"] = repr(case)
+        if stats["sj_min"] < 0.05 or stats["seconds"] > 5.0:
+            rec["case"] = repr(case)  # a reproducer for poor or slow meshes
         _log(rec)
 
     survey()
