@@ -23,6 +23,7 @@ from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
 from ._split import SplitOptions, split_loops
+from ._worst import face_bound, improve_worst
 
 __all__ = ["FaceOptions", "mesh_face_loops"]
 
@@ -82,6 +83,11 @@ class FaceOptions:
         and as good as the corners allow, and no edge is more than twice the
         size asked there (``_mapped``, beyond the paper: a perfectly regular
         grid, at a fraction of the cost).
+    worst_pass : bool
+        After the pipeline, repair the quads whose worst corner is under
+        ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
+        beyond the paper: swaps, pillows at flat boundary corners, min-max
+        smoothing; free on faces already at that bound).
     """
 
     split: SplitOptions = field(default_factory=SplitOptions)
@@ -100,6 +106,7 @@ class FaceOptions:
     retry_below: int = 400
     retry_quality: float = 0.75
     mapped: bool = True
+    worst_pass: bool = True
 
     def __post_init__(self):
         # asked for explicitly, a missing numba is the user's to fix (an extra to
@@ -200,7 +207,12 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
             best = (worst, P, quads, h)
     if best is None:
         raise first_error
-    return best[1], best[2], best[3]
+    worst, P, quads, h = best
+    if opt.smooth and opt.worst_pass and worst < (bound := face_bound(loops)):
+        P, quads, h = improve_worst(P, quads, h, nb, bound)
+        if size.constant is None:
+            h = size(P)
+    return P, quads, h
 
 
 def _sharp_tips(loops, tip_angle):

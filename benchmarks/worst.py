@@ -1,0 +1,218 @@
+"""Worst element against what the face's corners allow, face by face.
+
+Every planar face meshed by the benchmark catalogue, the examples, the
+issue-16 cases and (``--real``) the STEP parts of ``../shared/real-step/`` is
+recorded as it passes through ``cadquad._face.mesh_face_loops``; for each one
+this prints its worst scaled Jacobian beside the bound
+``min(0.6, 0.9 sin θ_min)`` of :func:`cadquad._worst.face_bound` (θ_min the
+sharpest corner of its boundary loops, corners past 90° counting as 90°, since
+a quad corner there can always be split) and where the worst corner is.
+
+    python benchmarks/worst.py                 # catalogue, examples, issue cases
+    python benchmarks/worst.py --real          # also the real parts (slow)
+    python benchmarks/worst.py --png docs/     # a picture of each domain's worst spot
+    python benchmarks/worst.py gear strip_03   # some cases only
+
+Nothing here asserts: the numbers are printed for people to read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import math
+import os
+import runpy
+import sys
+import tempfile
+from pathlib import Path
+
+import _common  # noqa: F401  (puts tests/ on sys.path)
+import numpy as np
+
+import cadquad
+import cadquad._api as _api
+import cadquad._face as _face
+from cadquad._geom2d import corner_jacobians
+from cadquad._worst import face_bound
+
+ROOT = Path(__file__).resolve().parents[1]
+REAL = ROOT.parent / "shared" / "real-step"
+
+_faces: list = []
+
+
+def _recording(fn):
+    def wrapped(loops, size, *, options=None):
+        P, Q, h = fn(loops, size, options=options)
+        sj = corner_jacobians(P, Q)
+        q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
+        _faces.append((face_bound(loops), float(sj.min()), P, Q, P[Q[q, c]], sj.min(1)))
+        return P, Q, h
+
+    return wrapped
+
+
+def _install():
+    rec = _recording(_face.mesh_face_loops)
+    _face.mesh_face_loops = rec
+    _api.mesh_face_loops = rec
+
+
+class StripSize:
+    """``h = h0 + rate y``: the README's steeply graded strips."""
+
+    def __init__(self, h0, rate):
+        self.h0, self.rate = h0, rate
+
+    def __call__(self, p):
+        p = np.asarray(p, dtype=float)
+        return self.h0 + self.rate * p[..., 1]
+
+
+class HoleSize:
+    """``h = min(h0 + rate (r - a), hmax)`` about a hole of radius ``a`` at the origin."""
+
+    def __init__(self, a, h0, rate, hmax):
+        self.a, self.h0, self.rate, self.hmax = a, h0, rate, hmax
+
+    def __call__(self, p):
+        p = np.asarray(p, dtype=float)
+        r = np.hypot(p[..., 0], p[..., 1])
+        return np.minimum(self.h0 + self.rate * np.maximum(r - self.a, 0.0), self.hmax)
+
+
+def straight_gear(teeth=24, module=0.08, bore=0.3):
+    """A gear with straight (trapezoidal) flanks and short root lands, as in issue 16."""
+    from shapely.geometry import Point, Polygon
+    from shapely.geometry.polygon import orient
+
+    rp = module * teeth / 2
+    ra, rf = rp + module, rp - 1.25 * module
+    pitch = 2 * math.pi / teeth
+    pts = []
+    for k in range(teeth):
+        phi = k * pitch
+        # root land 0.15 pitch, flank, tip land 0.25 pitch, flank
+        for a, r in ((-0.5, rf), (-0.35, rf), (-0.125, ra), (0.125, ra), (0.35, rf)):
+            pts.append((r * math.cos(phi + a * pitch), r * math.sin(phi + a * pitch)))
+    hole = Point(0, 0).buffer(bore, quad_segs=32).exterior.coords
+    return orient(Polygon(pts, [hole]), 1.0)
+
+
+def _issue_cases():
+    from shapely.geometry import Point, box
+
+    plate = box(-1, -1, 1, 1).difference(Point(0, 0).buffer(0.2, quad_segs=90))
+    kirsch = box(-0.5, -1, 0.5, 1).difference(Point(0, 0).buffer(0.05, quad_segs=90))
+    return {
+        "gear_straight": (straight_gear(), 0.02),
+        "strip_03": (box(0, 0, 1, 0.3), StripSize(0.03, 0.3)),
+        "strip_04": (box(0, 0, 1, 0.4), StripSize(0.04, 0.2)),
+        "plate_hole_fine": (plate, HoleSize(0.2, 0.00125, 0.12, 0.08)),
+        "kirsch_graded": (kirsch, HoleSize(0.05, 0.005, 0.15, 0.08)),
+    }
+
+
+def _run_example(path: Path, out: Path):
+    os.environ["CADQUAD_EXAMPLES_OUT"] = str(out)
+    with contextlib.redirect_stdout(io.StringIO()):
+        runpy.run_path(str(path), run_name="__main__")
+
+
+def _real_part(path: Path):
+    """As ``real_parts.py`` does: h = bounding-box diagonal / 60, faces that fail skipped."""
+    from cadquad.adapters import ocp
+    from OCP.Bnd import Bnd_Box
+    from OCP.BRepBndLib import BRepBndLib
+
+    box = Bnd_Box()
+    BRepBndLib.AddOptimal_s(ocp.read_file(str(path)), box, False, False)
+    x0, y0, z0, x1, y1, z1 = box.Get()
+    cadquad.mesh(str(path), size=math.dist((x0, y0, z0), (x1, y1, z1)) / 60, errors="skip")
+
+
+def _picture(path, name, P, Q, at, sjq, bound):
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    # framed on the quads at the worst corner: four of their extents each way
+    star = (np.abs(P[Q] - at).max(-1) < 1e-12).any(1)
+    span = 4 * float(np.ptp(P[Q[star]].reshape(-1, 2), axis=0).max())
+    near = (np.abs(P[Q] - at).max(-1) < 2 * span).any(1)
+    fig = Figure(figsize=(4, 4), dpi=80)
+    ax = fig.add_subplot()
+    pc = PolyCollection(P[Q[near]], array=sjq[near], cmap="RdYlGn", clim=(0, 1))
+    pc.set_edgecolor("k")
+    pc.set_linewidth(0.4)
+    ax.add_collection(pc)
+    ax.set_xlim(at[0] - span, at[0] + span)
+    ax.set_ylim(at[1] - span, at[1] + span)
+    ax.set_aspect("equal")
+    ax.set_title(f"{name}: SJ {sjq[near].min():.3f} (bound {bound:.3f})", fontsize=9)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def main(argv=None) -> int:
+    from domains import CATALOGUE
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("names", nargs="*")
+    ap.add_argument("--real", action="store_true", help="also the STEP parts of ../shared")
+    ap.add_argument("--no-examples", action="store_true")
+    ap.add_argument("--png", type=Path, help="a picture of each domain's worst spot here")
+    args = ap.parse_args(argv)
+    _install()
+    jobs = []
+    for name, d in CATALOGUE.items():
+        jobs.append((name, lambda d=d: cadquad.mesh(d.geometry, size=d.size)))
+    for name, (g, s) in _issue_cases().items():
+        jobs.append((name, lambda g=g, s=s: cadquad.mesh(g, size=s)))
+    tmp = Path(tempfile.mkdtemp(prefix="cadquad-worst-"))
+    if not args.no_examples:
+        for ex in sorted((ROOT / "examples").glob("0*.py")):
+            if ex.stem.startswith("07"):
+                continue  # adaptive remeshing: its meshes are the catalogue's kind, and slow
+            jobs.append((ex.stem, lambda ex=ex: _run_example(ex, tmp)))
+    if args.real:
+        for step in sorted(REAL.glob("*.st*p")):
+            jobs.append((step.name, lambda step=step: _real_part(step)))
+    if args.names:
+        jobs = [j for j in jobs if j[0] in args.names]
+    if args.png:
+        args.png.mkdir(parents=True, exist_ok=True)
+    print("| domain | faces | under bound | worst SJ | its bound | at |")
+    print("|---|---:|---:|---:|---:|---|")
+    for name, job in jobs:
+        del _faces[:]
+        try:
+            job()
+        except Exception as exc:  # a failure is a result
+            print(f"| {name} | FAILED {type(exc).__name__}: {exc} |")
+            continue
+        if not _faces:
+            continue
+        gap = [f[1] - f[0] for f in _faces]
+        k = int(np.argmin(gap))
+        b, sj, P, Q, at, sjq = _faces[k]
+        under = sum(g < -1e-9 for g in gap)
+        print(
+            f"| {name} | {len(_faces)} | {under} | {sj:.3f} | {b:.3f} "
+            f"| ({at[0]:.4g}, {at[1]:.4g}) |",
+            flush=True,
+        )
+        if args.png:
+            _picture(args.png / f"worst_{name}.png", name, P, Q, at, sjq, b)
+    return 0
+
+
+if __name__ == "__main__":
+    import warnings
+
+    np.seterr(all="ignore")
+    warnings.simplefilter("ignore")  # the real parts' skipped curved faces
+    sys.exit(main())

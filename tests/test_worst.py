@@ -1,0 +1,75 @@
+"""The worst-element pass (``cadquad._worst``): the bound, the cheap path, the repairs."""
+
+import numpy as np
+import pytest
+from domains import CATALOGUE
+
+import cadquad
+from cadquad._geom2d import corner_jacobians
+from cadquad._quality import unique_edges
+from cadquad._worst import face_bound, improve_worst
+
+
+def _grid(n=4):
+    """A regular n x n grid of the unit square: points (boundary first), quads, n_fixed."""
+    x = np.linspace(0.0, 1.0, n + 1)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    P = np.column_stack([X.ravel(), Y.ravel()])
+    idx = np.arange(len(P)).reshape(n + 1, n + 1)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    quads = np.column_stack([a, b, idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()])
+    on_bnd = (np.isclose(P, 0) | np.isclose(P, 1)).any(1)
+    order = np.concatenate([np.flatnonzero(on_bnd), np.flatnonzero(~on_bnd)])
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    return P[order], inv[quads], int(on_bnd.sum())
+
+
+def test_face_bound_is_the_sharpest_corner_capped_at_ninety_degrees():
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
+    assert face_bound([square]) == pytest.approx(0.6)
+    wedge = np.array([[0, 0], [1, 0], [np.cos(0.5), np.sin(0.5)]], dtype=float)  # 0.5 rad tip
+    assert face_bound([wedge]) == pytest.approx(0.9 * np.sin(0.5))
+    # a hole's corners are reflex on the domain's side: they do not lower the bound
+    hole = 0.25 + 0.5 * square[::-1]
+    assert face_bound([3 * square, hole]) == pytest.approx(0.6)
+
+
+def test_a_mesh_at_the_bound_is_returned_as_it_is():
+    P, Q, nb = _grid()
+    h = np.full(len(P), 0.25)
+    out = improve_worst(P, Q, h, nb, 0.6)
+    assert out[0] is P and out[1] is Q and out[2] is h
+
+
+def test_min_max_smoothing_lifts_a_squeezed_quad_and_keeps_the_boundary():
+    P, Q, nb = _grid()
+    P = P.copy()
+    k = nb + int(np.argmin(np.linalg.norm(P[nb:] - [0.25, 0.25], axis=1)))
+    P[k] = [0.08, 0.1]  # an interior node pushed into the corner quad
+    before = corner_jacobians(P, Q).min()
+    assert before < 0.6
+    P2, Q2, _ = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.6)
+    assert np.array_equal(Q2, Q)
+    assert np.array_equal(P2[:nb], P[:nb])
+    assert corner_jacobians(P2, Q2).min() >= 0.6
+
+
+@pytest.mark.parametrize("name", ["l_bracket_coarse", "coastline_coarse", "rail_coarse"])
+def test_catalogue_faces_under_the_bound_reach_it(name):
+    """Measured before the pass: 0.456, 0.394 and 0.428 against a bound of 0.6."""
+    d = CATALOGUE[name]
+    off = cadquad.mesh(d.geometry, size=d.size, worst_pass=False)
+    on = cadquad.mesh(d.geometry, size=d.size)
+    assert cadquad.quality(off).sj_min < 0.6 - 1e-3
+    q = cadquad.quality(on)
+    assert q.sj_min >= 0.6 - 1e-3 and q.inverted == 0
+    # boundary nodes are where they were: the repairs move free nodes only
+    assert np.array_equal(_boundary_xy(on), _boundary_xy(off))
+
+
+def _boundary_xy(mesh):
+    edges, counts = unique_edges(mesh.quads)
+    ids = np.unique(edges[counts == 1])
+    xy = np.round(mesh.points[ids, :2], 12)
+    return xy[np.lexsort(xy.T)]
