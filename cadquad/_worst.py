@@ -30,19 +30,24 @@ import numpy as np
 
 from ._geom2d import corner_jacobians
 from ._repair import pillow
+from ._smooth import color_nodes
 from ._swap import swap_edges
 
 __all__ = ["face_bound", "improve_worst"]
 
 #: min-max smoothing: sweeps over the nodes near bad quads, and the pattern search's
 #: directions and step halvings (first step a quarter of the node's mean edge)
-_SWEEPS = 12
+_SWEEPS = 5
 _DIRS = 8
-_HALVINGS = 6
+_HALVINGS = 4
+_TRIES = 2  # moves per step length before it is halved
 #: a node moves only for at least this gain of its star's worst corner
 _GAIN = 1e-4
-#: temperature of the soft minimum over a star's corners
-_TAU = 0.02
+#: temperatures of the soft minimum over a star's corners: (from the best so far?, schedule);
+#: cooling from the start, then again from the best (a cold-only schedule first gained
+#: nothing on the catalogue's faces under their bound, at twice the time)
+_COOLING = (0.2, 0.08, 0.03, 0.01)
+_SCHEDULES = ((False, _COOLING), (True, _COOLING))
 
 
 def face_bound(loops) -> float:
@@ -72,66 +77,114 @@ def _stars(quads, n):
     return ptr, order // 4
 
 
-def _star_min(P, Q):
-    """Worst corner of the quads ``Q`` (K, 4) at points ``P``, or of a (C, N, 2) stack."""
-    if P.ndim == 2:
-        return float(_star_min(P[None], Q)[0])
-    X = P[:, Q]  # (C, K, 4, 2)
-    e1 = np.roll(X, -1, axis=2) - X
-    e2 = np.roll(X, 1, axis=2) - X
-    cr = e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]
-    nn = np.hypot(e1[..., 0], e1[..., 1]) * np.hypot(e2[..., 0], e2[..., 1])
+_NEXT, _PREV = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])
+
+
+def _soft_min(X, pad, tau):
+    """Soft worst corner of stars ``X`` (..., K, 4, 2); ``pad`` (..., K) marks filler quads."""
+    x, y = X[..., 0], X[..., 1]
+    ax, ay = x[..., _NEXT] - x, y[..., _NEXT] - y
+    bx, by = x[..., _PREV] - x, y[..., _PREV] - y
+    cr = ax * by - ay * bx
+    nn = np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by))
     with np.errstate(invalid="ignore", divide="ignore"):
-        sj = np.where(nn > 0, cr / nn, -1.0).reshape(len(P), -1)
-    # a soft minimum (log-sum-exp at temperature _TAU): smooth where two corners
+        sj = np.where(nn > 0, cr / nn, -1.0)
+    sj[np.broadcast_to(pad[..., None], sj.shape)] = 2.0  # a filler never is the worst
+    sj = sj.reshape(*sj.shape[:-2], -1)
+    # a soft minimum (log-sum-exp at temperature tau): smooth where two corners
     # tie for the worst, so moving one node at a time does not stall there
-    m = sj.min(1)
-    return m - _TAU * np.log(np.exp(-(sj - m[:, None]) / _TAU).sum(1))
+    m = sj.min(-1)
+    return m - tau * np.log(np.exp(-(sj - m[..., None]) / tau).sum(-1))
 
 
-def _minmax_node(P, v, star):
-    """Move free node ``v`` to maximise the worst corner of its ``star`` quads (in place)."""
-    nodes, inv = np.unique(star, return_inverse=True)
-    Q = inv.reshape(star.shape)
-    loc = P[nodes].copy()
-    iv = int(np.searchsorted(nodes, v))
-    best = _star_min(loc, Q)
-    step = 0.25 * np.mean(np.linalg.norm(loc - loc[iv], axis=1)[np.arange(len(nodes)) != iv])
-    ang = 2 * np.pi * np.arange(_DIRS) / _DIRS
-    dirs = np.column_stack([np.cos(ang), np.sin(ang)])
-    moved = False
+class _Colour:
+    """Nodes of one colour (no two in a quad) and their stars, padded to one width."""
+
+    def __init__(self, nodes, quads, ptr, qid, P):
+        cnt = ptr[nodes + 1] - ptr[nodes]
+        k = np.arange(cnt.max())
+        self.nodes = nodes
+        self.pad = k[None, :] >= cnt[:, None]
+        self.stars = quads[qid[ptr[nodes][:, None] + np.minimum(k[None, :], cnt[:, None] - 1)]]
+        self.at = self.stars == nodes[:, None, None]  # (c, K, 4): where the node sits
+        # first step: a quarter of the mean distance to the star's other corners
+        X = P[self.stars]
+        d = np.linalg.norm(X - P[nodes][:, None, None, :], axis=-1)
+        w = ~self.at & ~self.pad[..., None]
+        self.step0 = 0.25 * (d * w).sum((1, 2)) / np.maximum(w.sum((1, 2)), 1)
+
+
+_DIR = np.column_stack(
+    [np.cos(2 * np.pi * np.arange(_DIRS) / _DIRS), np.sin(2 * np.pi * np.arange(_DIRS) / _DIRS)]
+)
+
+
+def _sweep_colour(P, col, tau):
+    """Pattern search of every node of ``col`` at once (they share no quad); in place."""
+    X = P[col.stars]  # (c, K, 4, 2)
+    cur = _soft_min(X, col.pad, tau)
+    step = col.step0.copy()
+    moved = np.zeros(len(col.nodes), dtype=bool)
+    at = col.at[:, None, :, :, None]
+    pad = col.pad[:, None]
     for _ in range(_HALVINGS):
-        while True:
-            trial = np.repeat(loc[None], _DIRS, axis=0)
-            trial[:, iv] = loc[iv] + step * dirs
-            val = _star_min(trial, Q)
-            k = int(np.argmax(val))
-            if val[k] <= best + _GAIN:
+        for _ in range(_TRIES):
+            pos = P[col.nodes][:, None, :] + step[:, None, None] * _DIR[None]  # (c, D, 2)
+            trial = np.where(at, pos[:, :, None, None, :], X[:, None])  # (c, D, K, 4, 2)
+            val = _soft_min(trial, pad, tau)  # (c, D)
+            k = np.argmax(val, axis=1)
+            best = val[np.arange(len(k)), k]
+            gain = best > cur + _GAIN
+            if not gain.any():
                 break
-            best, loc[iv], moved = float(val[k]), trial[k, iv], True
+            g = np.flatnonzero(gain)
+            P[col.nodes[g]] = pos[g, k[g]]
+            cur[g] = best[g]
+            moved[g] = True
+            X[g] = np.where(col.at[g][..., None], P[col.nodes[g]][:, None, None, :], X[g])
         step *= 0.5
-    if moved:
-        P[v] = loc[iv]
-    return moved
+    return moved.any()
 
 
-def _minmax_smooth(P, quads, fixed, bad):
-    """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours."""
+def _minmax_smooth(P, quads, fixed, bad, bound):
+    """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
+
+    Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
+    ``_SCHEDULES``, from the given mesh or from the best so far: a warm soft
+    minimum weighs all the poor corners and moves nodes jointly out of a
+    stall, a cold one sharpens the worst; no one order wins everywhere. The
+    sweep with the best true worst corner of the region is returned, or the
+    first that reaches ``bound``.
+    """
     n = len(P)
     ptr, qid = _stars(quads, n)
     near = np.unique(quads[bad])
     ring = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in near]))
     nodes = np.unique(quads[ring])
     nodes = nodes[~fixed[nodes]]
-    P = P.copy()
-    for _ in range(_SWEEPS):
-        moved = False
-        for v in nodes:
-            star = quads[qid[ptr[v] : ptr[v + 1]]]
-            moved |= _minmax_node(P, int(v), star)
-        if not moved:
-            break
-    return P
+    if not len(nodes):
+        return P
+    region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    mask = np.zeros(n, dtype=bool)
+    mask[nodes] = True
+    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(quads, mask) if len(c)]
+    best = (float(corner_jacobians(P, quads[region]).min()), P.copy())
+    start = P
+    for from_best, schedule in _SCHEDULES:
+        P = (best[1] if from_best else start).copy()
+        for tau in schedule:
+            for _ in range(_SWEEPS):
+                moved = False
+                for col in colours:
+                    moved |= _sweep_colour(P, col, tau)
+                worst = float(corner_jacobians(P, quads[region]).min())
+                if worst > best[0]:
+                    best = (worst, P.copy())
+                if worst >= bound:
+                    return P
+                if not moved:
+                    break
+    return best[1]
 
 
 def _flat_fixed_corners(P, quads, fixed, sj, bound):
@@ -147,7 +200,7 @@ def _polished(P, quads, fixed, bound):
     """Min-max smoothing around the quads under ``bound``; returns ``P`` and the worst corner."""
     bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
     if len(bad):
-        P = _minmax_smooth(P, quads, fixed, bad)
+        P = _minmax_smooth(P, quads, fixed, bad, bound)
     return P, float(corner_jacobians(P, quads).min())
 
 
