@@ -34,7 +34,7 @@ E, NU = 210_000.0, 0.3
 
 
 class HoleSize:
-    """``h = min(h0 + rate (r - R), hmax)``; also as a gmsh MathEval expression."""
+    """``h = min(h0 + rate max(r - R, 0), hmax)``; also as a gmsh MathEval expression."""
 
     def __init__(self, h0, rate=0.2, hmax=0.08):
         self.h0, self.rate, self.hmax = h0, rate, hmax
@@ -42,10 +42,10 @@ class HoleSize:
     def __call__(self, p):
         p = np.asarray(p, dtype=float)
         r = np.hypot(p[..., 0], p[..., 1])
-        return np.minimum(self.h0 + self.rate * (r - R), self.hmax)
+        return np.minimum(self.h0 + self.rate * np.maximum(r - R, 0.0), self.hmax)
 
     def gmsh_expression(self):
-        return f"Min({self.h0} + {self.rate} * (Sqrt(x*x + y*y) - {R}), {self.hmax})"
+        return f"Min({self.h0} + {self.rate} * Max(Sqrt(x*x + y*y) - {R}, 0), {self.hmax})"
 
 
 def plate():

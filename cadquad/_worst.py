@@ -5,23 +5,24 @@ of it valid and well shaped on average with one quad far below what its
 boundary allows. This pass runs after it, on one face, and only where a quad
 is under the face's bound ``min(0.6, 0.9 sin θ_min)`` (:func:`face_bound`, the
 bound the mapped meshes of ``_mapped`` are held to); a face already at the
-bound costs one look at its corners. For each quad under the bound it names
-the cause and repairs it locally:
+bound costs one look at its loops' angles. The causes it repairs, and how:
 
-* **a flat corner at a boundary node** — a fixed node held by one quad only,
-  its angle so open that ``sin θ`` is under the bound (a coarse arc, a short
-  segment against ``h`` beside a corner). No node motion can split the
-  angle; the quad is *pillowed* (``_repair``), which gives the node a second
-  quad;
-* **a bad shape only** — every other case (a 3-5 pair against a wall, a size
-  jump, a squeezed quad between two close boundary nodes): the free nodes
-  around it move to *maximise the minimum* scaled Jacobian of their quads
-  (min-max smoothing: each node a pattern search of its own star, in a
-  Gauss-Seidel sweep), instead of the smoother's average.
+* **a boundary node with more quads than its angle wants** (a straight side
+  split into 60° or 30° corners, a 77° corner held by three quads): valence
+  swaps (``_swap``) on the edges at the quads under the bound;
+* **an obtuse corner at a boundary node** (a coarse arc, a short segment
+  against ``h`` beside a corner): no node motion can split it; the quad is
+  pillowed (``_repair``), which gives the node a second quad;
+* **a squeezed shape** (a 3-5 pair against a wall, a size jump): *min-max
+  smoothing*, every free node near the bad quads moved to maximise a soft
+  minimum of the scaled Jacobians of its quads (a pattern search, colour by
+  colour) instead of the smoother's average;
+* what is left: *angle swaps*, one edge of a bad quad at a time, each tried
+  with its two quads min-max smoothed and kept if the face's worst gains.
 
-Each repair is kept only if it raises the worst corner of the quads it
-touched; boundary nodes never move (faces that share a CAD edge share its
-nodes).
+Of the variants (as it is, valence-swapped, pillowed) each is min-max
+smoothed and the one with the best worst corner kept; boundary nodes never
+move (faces that share a CAD edge share its nodes).
 """
 
 from __future__ import annotations
@@ -43,6 +44,8 @@ _HALVINGS = 4
 _TRIES = 2  # moves per step length before it is halved
 #: a node moves only for at least this gain of its star's worst corner
 _GAIN = 1e-4
+#: angle swaps: at most this many, one at a time
+_SWAP_ROUNDS = 4
 #: temperatures of the soft minimum over a star's corners: (from the best so far?, schedule);
 #: cooling from the start, then again from the best (a cold-only schedule first gained
 #: nothing on the catalogue's faces under their bound, at twice the time)
@@ -212,6 +215,64 @@ def _swapped(P, quads, fixed, bound):
     return swap_edges(P, quads, fixed, near=near)
 
 
+def _swap_candidates(quads, bad):
+    """Edge swaps at the edges of quads ``bad``: ``(q, r, two new quads)`` each.
+
+    The two quads at an interior edge ``(u, v)`` form a hexagon
+    ``H = [v, q2, q3, u, r2, r3]`` whose diagonal ``H0-H3`` the edge is; each
+    of the other two diagonals gives two new quads, unless it is an edge
+    already.
+    """
+    e = np.sort(np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    owner = np.tile(np.arange(len(quads)), 4)
+    edges = {}
+    for (u, v), q in zip(e.tolist(), owner.tolist()):
+        edges.setdefault((u, v), []).append(q)
+    out, seen = [], set()
+    for q in bad:
+        for k in range(4):
+            u, v = int(quads[q, k]), int(quads[q, (k + 1) % 4])
+            key = (min(u, v), max(u, v))
+            pair = edges.get(key, [])
+            if len(pair) != 2 or key in seen:
+                continue
+            seen.add(key)
+            r = pair[0] if pair[1] == q else pair[1]
+            qq = np.roll(quads[q], -k)  # u, v, q2, q3
+            rr = np.roll(quads[r], -int(np.flatnonzero(quads[r] == v)[0]))  # v, u, r2, r3
+            H = [int(qq[1]), int(qq[2]), int(qq[3]), int(qq[0]), int(rr[2]), int(rr[3])]
+            if len(set(H)) < 6:
+                continue
+            for i in (1, 2):
+                if (min(H[i], H[i + 3]), max(H[i], H[i + 3])) in edges:
+                    continue
+                new = np.array([[H[(j + t) % 6] for t in range(4)] for j in (i, i + 3)])
+                out.append((int(q), int(r), new))
+    return out
+
+
+def _angle_swaps(P, quads, fixed, bound, worst):
+    """The one edge swap at a quad under ``bound`` that most raises the face's worst corner.
+
+    Each candidate (``_swap_candidates``) is made, its two quads min-max
+    smoothed, and the face's worst corner compared with ``worst``. Unlike
+    ``_swap`` this counts angles, not valences, and may take a quad from a
+    boundary node or give it one. Returns ``(worst, P, quads)`` or ``None``.
+    """
+    bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
+    best = None
+    for q, r, new in _swap_candidates(quads, bad):
+        if corner_jacobians(P, new).min() <= 0:
+            continue
+        Qs = quads.copy()
+        Qs[q], Qs[r] = new
+        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound)
+        w = float(corner_jacobians(Ps, Qs).min())
+        if w > worst + _GAIN and (best is None or w > best[0]):
+            best = (w, Ps, Qs)
+    return best
+
+
 def improve_worst(P, quads, h, n_fixed, bound, sj=None):
     """Raise the quads under ``bound`` (see the module docstring); return ``P, quads, h``.
 
@@ -241,7 +302,16 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
     for Pc, Qc, hc, fc in cands:
         Pc, worst = _polished(Pc, Qc, fc, bound)
         if best is None or worst > best[0] + _GAIN:
-            best = (worst, Pc, Qc, hc)
+            best = (worst, Pc, Qc, hc, fc)
         if worst >= bound:
             break
+    # then angle swaps on the best, one at a time, while that gains
+    for _ in range(_SWAP_ROUNDS):
+        if best[0] >= bound:
+            break
+        worst, Pc, Qc, hc, fc = best
+        found = _angle_swaps(Pc, Qc, fc, bound, worst)
+        if found is None:
+            break
+        best = (*found, hc, fc)
     return best[1], best[2], best[3]
