@@ -106,13 +106,43 @@ def _issue_cases():
 
     plate = box(-1, -1, 1, 1).difference(Point(0, 0).buffer(0.2, quad_segs=90))
     kirsch = box(-0.5, -1, 0.5, 1).difference(Point(0, 0).buffer(0.05, quad_segs=90))
-    return {
+    cases = {
         "gear_straight": (straight_gear(), 0.02),
         "strip_03": (box(0, 0, 1, 0.3), StripSize(0.03, 0.3)),
         "strip_04": (box(0, 0, 1, 0.4), StripSize(0.04, 0.2)),
         "plate_hole_fine": (plate, HoleSize(0.2, 0.00125, 0.12, 0.08)),
         "kirsch_graded": (kirsch, HoleSize(0.05, 0.005, 0.15, 0.08)),
     }
+    try:  # example 08's bracket at the coarser cap of its docstring (2 mm): CadQuery
+        cases["bracket_cap2"] = (bracket_top(), BracketSize(2.0))
+    except ImportError:
+        pass
+    return cases
+
+
+class BracketSize:
+    """Example 08's size: 0.8 mm at the holes, + 0.25 per mm, capped at ``cap``."""
+
+    def __init__(self, cap):
+        self.cap = cap
+
+    def __call__(self, p):
+        p = np.asarray(p, dtype=float)
+        d = np.sqrt(((p[:, None, :2] - BRACKET_HOLES[None]) ** 2).sum(-1)).min(1) - 3.25
+        return np.clip(0.8 + 0.25 * d, 0.8, self.cap)
+
+
+BRACKET_HOLES = np.array([(10, 50), (10, 32), (50, 10), (68, 10)], dtype=float)
+
+
+def bracket_top():
+    """The top face of example 08's filleted L bracket, as a CadQuery selection."""
+    import cadquery as cq
+
+    outline = [(0, 0), (80, 0), (80, 20), (20, 20), (20, 60), (0, 60)]
+    part = cq.Workplane("XY").polyline(outline).close().extrude(5.0).edges("|Z").fillet(5.0)
+    part = part.faces(">Z").workplane().pushPoints(BRACKET_HOLES.tolist()).hole(6.5)
+    return part.faces(">Z")
 
 
 def _run_example(path: Path, out: Path):

@@ -55,9 +55,14 @@ def test_min_max_smoothing_lifts_a_squeezed_quad_and_keeps_the_boundary():
     assert corner_jacobians(P2, Q2).min() >= 0.6
 
 
-@pytest.mark.parametrize("name", ["l_bracket_coarse", "coastline_coarse", "rail_coarse"])
+@pytest.mark.parametrize(
+    "name", ["l_bracket_coarse", "coastline_coarse", "rail_coarse", "rect_hole_coarse"]
+)
 def test_catalogue_faces_under_the_bound_reach_it(name):
-    """Measured before the pass: 0.456, 0.394 and 0.428 against a bound of 0.6."""
+    """Measured before the pass: 0.456, 0.394, 0.428 and 0.263 against a bound of 0.6.
+
+    ``rect_hole_coarse`` needs the angle swaps (0.552 without them).
+    """
     d = CATALOGUE[name]
     off = cadquad.mesh(d.geometry, size=d.size, worst_pass=False)
     on = cadquad.mesh(d.geometry, size=d.size)
@@ -73,3 +78,17 @@ def _boundary_xy(mesh):
     ids = np.unique(edges[counts == 1])
     xy = np.round(mesh.points[ids, :2], 12)
     return xy[np.lexsort(xy.T)]
+
+
+def test_graded_strip_reaches_the_bound_and_is_not_less_regular():
+    """The README's 1 x 0.3 strip, h = 0.03 + 0.3 y: measured 0.392 and 40.7 % before."""
+    from shapely.geometry import box
+
+    def size(p):
+        return 0.03 + 0.3 * np.asarray(p)[..., 1]
+
+    strip = box(0, 0, 1, 0.3)
+    off = cadquad.quality(cadquad.mesh(strip, size=size, worst_pass=False))
+    on = cadquad.quality(cadquad.mesh(strip, size=size))
+    assert off.sj_min < 0.6 <= on.sj_min
+    assert on.irregular_fraction <= off.irregular_fraction
