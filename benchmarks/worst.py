@@ -6,7 +6,8 @@ recorded as it passes through ``cadquad._face.mesh_face_loops``; for each one
 this prints its worst scaled Jacobian beside the bound
 ``min(0.6, 0.9 sin θ_min)`` of :func:`cadquad._worst.face_bound` (θ_min the
 sharpest corner of its boundary loops, corners past 90° counting as 90°, since
-a quad corner there can always be split) and where the worst corner is.
+a quad corner there can always be split), where the worst corner is, the
+domain's wall time and the part of it spent in the worst-element pass.
 
     python benchmarks/worst.py                 # catalogue, examples, issue cases
     python benchmarks/worst.py --real          # also the real parts (slow)
@@ -26,6 +27,7 @@ import os
 import runpy
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
@@ -54,10 +56,23 @@ def _recording(fn):
     return wrapped
 
 
+_pass_time = [0.0]
+
+
 def _install():
     rec = _recording(_face.mesh_face_loops)
     _face.mesh_face_loops = rec
     _api.mesh_face_loops = rec
+    improve = _face.improve_worst
+
+    def timed(*args, **kw):
+        t = time.perf_counter()
+        try:
+            return improve(*args, **kw)
+        finally:
+            _pass_time[0] += time.perf_counter() - t
+
+    _face.improve_worst = timed
 
 
 class StripSize:
@@ -215,15 +230,18 @@ def main(argv=None) -> int:
         jobs = [j for j in jobs if j[0] in args.names]
     if args.png:
         args.png.mkdir(parents=True, exist_ok=True)
-    print("| domain | faces | under bound | worst SJ | its bound | at |")
-    print("|---|---:|---:|---:|---:|---|")
+    print("| domain | faces | under bound | worst SJ | its bound | at | total s | pass s |")
+    print("|---|---:|---:|---:|---:|---|---:|---:|")
     for name, job in jobs:
         del _faces[:]
+        _pass_time[0] = 0.0
+        t0 = time.perf_counter()
         try:
             job()
         except Exception as exc:  # a failure is a result
             print(f"| {name} | FAILED {type(exc).__name__}: {exc} |")
             continue
+        wall = time.perf_counter() - t0
         if not _faces:
             continue
         gap = [f[1] - f[0] for f in _faces]
@@ -232,7 +250,7 @@ def main(argv=None) -> int:
         under = sum(g < -1e-9 for g in gap)
         print(
             f"| {name} | {len(_faces)} | {under} | {sj:.3f} | {b:.3f} "
-            f"| ({at[0]:.4g}, {at[1]:.4g}) |",
+            f"| ({at[0]:.4g}, {at[1]:.4g}) | {wall:.2f} | {_pass_time[0]:.2f} |",
             flush=True,
         )
         if args.png:

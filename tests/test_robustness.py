@@ -353,12 +353,15 @@ def test_poor_elements_are_refined_locally(monkeypatch):
     import cadquad._api as api
 
     h = 0.1626
-    polished = cadquad.mesh(_HAIRPIN, h)
+    # the worst-element pass alone lifts this corner (0.57), so it is off here
+    polished = cadquad.mesh(_HAIRPIN, h, worst_pass=False)
     stats = check_mesh(polished, _HAIRPIN)
     monkeypatch.setattr(api, "_QUALITY_ROUNDS", 0)
-    raw = check_mesh(cadquad.mesh(_HAIRPIN, h), _HAIRPIN)
+    raw = check_mesh(cadquad.mesh(_HAIRPIN, h, worst_pass=False), _HAIRPIN)
     assert raw["sj_min"] < 0.2 < 0.3 < stats["sj_min"], (raw["sj_min"], stats["sj_min"])
     assert stats["n_quads"] < 1.5 * raw["n_quads"]  # local, not a refined face
+    # ... and without the refinement rounds it does as well
+    assert check_mesh(cadquad.mesh(_HAIRPIN, h), _HAIRPIN)["sj_min"] > 0.3
 
 
 @pytest.mark.parametrize("degrees", [15.0, 25.0, 40.0])
