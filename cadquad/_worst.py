@@ -39,18 +39,22 @@ __all__ = ["face_bound", "improve_worst"]
 #: min-max smoothing: sweeps over the nodes near bad quads, and the pattern search's
 #: directions and step halvings (first step a quarter of the node's mean edge)
 _SWEEPS = 5
+_STALL = 2  # sweeps in a row without a better worst corner end a temperature
 _DIRS = 8
 _HALVINGS = 4
 _TRIES = 2  # moves per step length before it is halved
 #: a node moves only for at least this gain of its star's worst corner
 _GAIN = 1e-4
-#: angle swaps: at most this many, one at a time
+#: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
+#: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
+_SWAP_QUADS = 4
 #: temperatures of the soft minimum over a star's corners: (from the best so far?, schedule);
 #: cooling from the start, then again from the best (a cold-only schedule first gained
 #: nothing on the catalogue's faces under their bound, at twice the time)
 _COOLING = (0.2, 0.08, 0.03, 0.01)
 _SCHEDULES = ((False, _COOLING), (True, _COOLING))
+_QUICK = ((False, (0.03,)),)
 
 
 def face_bound(loops) -> float:
@@ -149,7 +153,7 @@ def _sweep_colour(P, col, tau):
     return moved.any()
 
 
-def _minmax_smooth(P, quads, fixed, bad, bound):
+def _minmax_smooth(P, quads, fixed, bad, bound, schedules=None):
     """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
 
     Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
@@ -173,20 +177,22 @@ def _minmax_smooth(P, quads, fixed, bad, bound):
     colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(quads, mask) if len(c)]
     best = (float(corner_jacobians(P, quads[region]).min()), P.copy())
     start = P
-    for from_best, schedule in _SCHEDULES:
+    for from_best, schedule in schedules or _SCHEDULES:
         P = (best[1] if from_best else start).copy()
         for tau in schedule:
+            stalled = 0
             for _ in range(_SWEEPS):
                 moved = False
                 for col in colours:
                     moved |= _sweep_colour(P, col, tau)
                 worst = float(corner_jacobians(P, quads[region]).min())
+                stalled = 0 if worst > best[0] + _GAIN else stalled + 1
                 if worst > best[0]:
                     best = (worst, P.copy())
                 if worst >= bound:
                     return P
-                if not moved:
-                    break
+                if not moved or stalled == _STALL:
+                    break  # this temperature is done, or no longer helps the worst
     return best[1]
 
 
@@ -251,26 +257,41 @@ def _swap_candidates(quads, bad):
     return out
 
 
-def _angle_swaps(P, quads, fixed, bound, worst):
-    """The one edge swap at a quad under ``bound`` that most raises the face's worst corner.
+def _deficit(P, quads, bound):
+    """The face's worst corner and its total shortfall under ``bound`` (over quads)."""
+    q = corner_jacobians(P, quads).min(1)
+    return float(q.min()), float(np.minimum(q - bound, 0.0).sum())
 
-    Each candidate (``_swap_candidates``) is made, its two quads min-max
-    smoothed, and the face's worst corner compared with ``worst``. Unlike
-    ``_swap`` this counts angles, not valences, and may take a quad from a
-    boundary node or give it one. Returns ``(worst, P, quads)`` or ``None``.
+
+def _angle_swaps(P, quads, fixed, bound):
+    """The one edge swap at the worst quads that most lowers the shortfall under ``bound``.
+
+    Each candidate (``_swap_candidates``, at the ``_SWAP_QUADS`` worst quads)
+    is made and its two quads briefly min-max smoothed; the best one, if it
+    lowers the face's total shortfall under the bound without lowering its
+    worst corner, is smoothed in full and returned as ``(worst, P, quads)``,
+    else ``None``. Unlike ``_swap`` this counts angles, not valences, and may
+    take a quad from a boundary node or give it one.
     """
-    bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
+    q_min = corner_jacobians(P, quads).min(1)
+    worst, deficit = float(q_min.min()), float(np.minimum(q_min - bound, 0.0).sum())
+    bad = np.argsort(q_min)[:_SWAP_QUADS]
+    bad = bad[q_min[bad] < bound]
     best = None
     for q, r, new in _swap_candidates(quads, bad):
         if corner_jacobians(P, new).min() <= 0:
             continue
         Qs = quads.copy()
         Qs[q], Qs[r] = new
-        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound)
-        w = float(corner_jacobians(Ps, Qs).min())
-        if w > worst + _GAIN and (best is None or w > best[0]):
-            best = (w, Ps, Qs)
-    return best
+        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, _QUICK)
+        w, d = _deficit(Ps, Qs, bound)
+        if w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
+            best = (d, Ps, Qs)
+    if best is None:
+        return None
+    _, Ps, Qs = best
+    Ps, w = _polished(Ps, Qs, fixed, bound)
+    return w, Ps, Qs
 
 
 def improve_worst(P, quads, h, n_fixed, bound, sj=None):
@@ -305,13 +326,13 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
             best = (worst, Pc, Qc, hc, fc)
         if worst >= bound:
             break
-    # then angle swaps on the best, one at a time, while that gains
+    # then angle swaps on the best, one at a time, while the shortfall drops
     for _ in range(_SWAP_ROUNDS):
         if best[0] >= bound:
             break
         worst, Pc, Qc, hc, fc = best
-        found = _angle_swaps(Pc, Qc, fc, bound, worst)
-        if found is None:
+        found = _angle_swaps(Pc, Qc, fc, bound)
+        if found is None or found[0] < worst - _GAIN:
             break
         best = (*found, hc, fc)
     return best[1], best[2], best[3]
