@@ -1,0 +1,338 @@
+"""The worst element as good as the face's corners allow (beyond the paper).
+
+The pipeline's smoother minimises a *mean* distortion; a face can come out
+of it valid and well shaped on average with one quad far below what its
+boundary allows. This pass runs after it, on one face, and only where a quad
+is under the face's bound ``min(0.6, 0.9 sin θ_min)`` (:func:`face_bound`, the
+bound the mapped meshes of ``_mapped`` are held to); a face already at the
+bound costs one look at its loops' angles. The causes it repairs, and how:
+
+* **a boundary node with more quads than its angle wants** (a straight side
+  split into 60° or 30° corners, a 77° corner held by three quads): valence
+  swaps (``_swap``) on the edges at the quads under the bound;
+* **an obtuse corner at a boundary node** (a coarse arc, a short segment
+  against ``h`` beside a corner): no node motion can split it; the quad is
+  pillowed (``_repair``), which gives the node a second quad;
+* **a squeezed shape** (a 3-5 pair against a wall, a size jump): *min-max
+  smoothing*, every free node near the bad quads moved to maximise a soft
+  minimum of the scaled Jacobians of its quads (a pattern search, colour by
+  colour) instead of the smoother's average;
+* what is left: *angle swaps*, one edge of a bad quad at a time, each tried
+  with its two quads min-max smoothed and kept if the face's worst gains.
+
+Of the variants (as it is, valence-swapped, pillowed) each is min-max
+smoothed and the one with the best worst corner kept; boundary nodes never
+move (faces that share a CAD edge share its nodes).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._geom2d import corner_jacobians
+from ._repair import pillow
+from ._smooth import color_nodes
+from ._swap import swap_edges
+
+__all__ = ["face_bound", "improve_worst"]
+
+#: min-max smoothing: sweeps over the nodes near bad quads, and the pattern search's
+#: directions and step halvings (first step a quarter of the node's mean edge)
+_SWEEPS = 5
+_STALL = 2  # sweeps in a row without a better worst corner end a temperature
+_DIRS = 8
+_HALVINGS = 4
+_TRIES = 2  # moves per step length before it is halved
+#: a node moves only for at least this gain of its star's worst corner
+_GAIN = 1e-4
+#: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
+#: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
+_SWAP_ROUNDS = 4
+_SWAP_QUADS = 4
+#: temperatures of the soft minimum over a star's corners: (from the best so far?, schedule);
+#: cooling from the start, then again from the best (a cold-only schedule first gained
+#: nothing on the catalogue's faces under their bound, at twice the time)
+_COOLING = (0.2, 0.08, 0.03, 0.01)
+_SCHEDULES = ((False, _COOLING), (True, _COOLING))
+_QUICK = ((False, (0.03,)),)
+
+
+def face_bound(loops) -> float:
+    """``min(0.6, 0.9 sin θ_min)`` over the corners of the face's boundary loops.
+
+    ``θ_min`` is the sharpest angle on the domain's side at any loop node;
+    corners past 90° count as 90°, since a quad corner there can always be
+    split into two that are not sharper.
+    """
+    theta = np.pi / 2
+    for X in loops:
+        X = np.asarray(X, dtype=np.float64)
+        nxt = np.roll(X, -1, axis=0) - X
+        prv = np.roll(X, 1, axis=0) - X
+        ang = np.arctan2(nxt[:, 0] * prv[:, 1] - nxt[:, 1] * prv[:, 0], (nxt * prv).sum(1))
+        ang = np.where(ang < 0, ang + 2 * np.pi, ang)
+        theta = min(theta, float(ang.min()))
+    return float(min(0.6, 0.9 * np.sin(theta)))
+
+
+def _stars(quads, n):
+    """CSR of the quads around each node: ``ptr (n+1,)``, ``qid``."""
+    flat = quads.ravel()
+    order = np.argsort(flat, kind="stable")
+    ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat, minlength=n), out=ptr[1:])
+    return ptr, order // 4
+
+
+_NEXT, _PREV = np.array([1, 2, 3, 0]), np.array([3, 0, 1, 2])
+
+
+def _soft_min(X, pad, tau):
+    """Soft worst corner of stars ``X`` (..., K, 4, 2); ``pad`` (..., K) marks filler quads."""
+    x, y = X[..., 0], X[..., 1]
+    ax, ay = x[..., _NEXT] - x, y[..., _NEXT] - y
+    bx, by = x[..., _PREV] - x, y[..., _PREV] - y
+    cr = ax * by - ay * bx
+    nn = np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sj = np.where(nn > 0, cr / nn, -1.0)
+    sj[np.broadcast_to(pad[..., None], sj.shape)] = 2.0  # a filler never is the worst
+    sj = sj.reshape(*sj.shape[:-2], -1)
+    # a soft minimum (log-sum-exp at temperature tau): smooth where two corners
+    # tie for the worst, so moving one node at a time does not stall there
+    m = sj.min(-1)
+    return m - tau * np.log(np.exp(-(sj - m[..., None]) / tau).sum(-1))
+
+
+class _Colour:
+    """Nodes of one colour (no two in a quad) and their stars, padded to one width."""
+
+    def __init__(self, nodes, quads, ptr, qid, P):
+        cnt = ptr[nodes + 1] - ptr[nodes]
+        k = np.arange(cnt.max())
+        self.nodes = nodes
+        self.pad = k[None, :] >= cnt[:, None]
+        self.stars = quads[qid[ptr[nodes][:, None] + np.minimum(k[None, :], cnt[:, None] - 1)]]
+        self.at = self.stars == nodes[:, None, None]  # (c, K, 4): where the node sits
+        # first step: a quarter of the mean distance to the star's other corners
+        X = P[self.stars]
+        d = np.linalg.norm(X - P[nodes][:, None, None, :], axis=-1)
+        w = ~self.at & ~self.pad[..., None]
+        self.step0 = 0.25 * (d * w).sum((1, 2)) / np.maximum(w.sum((1, 2)), 1)
+
+
+_DIR = np.column_stack(
+    [np.cos(2 * np.pi * np.arange(_DIRS) / _DIRS), np.sin(2 * np.pi * np.arange(_DIRS) / _DIRS)]
+)
+
+
+def _sweep_colour(P, col, tau):
+    """Pattern search of every node of ``col`` at once (they share no quad); in place."""
+    X = P[col.stars]  # (c, K, 4, 2)
+    cur = _soft_min(X, col.pad, tau)
+    step = col.step0.copy()
+    moved = np.zeros(len(col.nodes), dtype=bool)
+    at = col.at[:, None, :, :, None]
+    pad = col.pad[:, None]
+    for _ in range(_HALVINGS):
+        for _ in range(_TRIES):
+            pos = P[col.nodes][:, None, :] + step[:, None, None] * _DIR[None]  # (c, D, 2)
+            trial = np.where(at, pos[:, :, None, None, :], X[:, None])  # (c, D, K, 4, 2)
+            val = _soft_min(trial, pad, tau)  # (c, D)
+            k = np.argmax(val, axis=1)
+            best = val[np.arange(len(k)), k]
+            gain = best > cur + _GAIN
+            if not gain.any():
+                break
+            g = np.flatnonzero(gain)
+            P[col.nodes[g]] = pos[g, k[g]]
+            cur[g] = best[g]
+            moved[g] = True
+            X[g] = np.where(col.at[g][..., None], P[col.nodes[g]][:, None, None, :], X[g])
+        step *= 0.5
+    return moved.any()
+
+
+def _minmax_smooth(P, quads, fixed, bad, bound, schedules=None):
+    """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
+
+    Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
+    ``_SCHEDULES``, from the given mesh or from the best so far: a warm soft
+    minimum weighs all the poor corners and moves nodes jointly out of a
+    stall, a cold one sharpens the worst; no one order wins everywhere. The
+    sweep with the best true worst corner of the region is returned, or the
+    first that reaches ``bound``.
+    """
+    n = len(P)
+    ptr, qid = _stars(quads, n)
+    near = np.unique(quads[bad])
+    ring = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in near]))
+    nodes = np.unique(quads[ring])
+    nodes = nodes[~fixed[nodes]]
+    if not len(nodes):
+        return P
+    region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    mask = np.zeros(n, dtype=bool)
+    mask[nodes] = True
+    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(quads, mask) if len(c)]
+    best = (float(corner_jacobians(P, quads[region]).min()), P.copy())
+    start = P
+    for from_best, schedule in schedules or _SCHEDULES:
+        P = (best[1] if from_best else start).copy()
+        for tau in schedule:
+            stalled = 0
+            for _ in range(_SWEEPS):
+                moved = False
+                for col in colours:
+                    moved |= _sweep_colour(P, col, tau)
+                worst = float(corner_jacobians(P, quads[region]).min())
+                stalled = 0 if worst > best[0] + _GAIN else stalled + 1
+                if worst > best[0]:
+                    best = (worst, P.copy())
+                if worst >= bound:
+                    return P
+                if not moved or stalled == _STALL:
+                    break  # this temperature is done, or no longer helps the worst
+    return best[1]
+
+
+def _flat_fixed_corners(P, quads, fixed, sj, bound):
+    """Quads with an obtuse corner under ``bound`` at a fixed node (no motion splits it)."""
+    Q = P[quads]
+    e1 = np.roll(Q, -1, axis=1) - Q
+    e2 = np.roll(Q, 1, axis=1) - Q
+    obtuse = (e1 * e2).sum(-1) < 0
+    return np.flatnonzero((fixed[quads] & obtuse & (sj < bound)).any(1))
+
+
+def _polished(P, quads, fixed, bound):
+    """Min-max smoothing around the quads under ``bound``; returns ``P`` and the worst corner."""
+    bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
+    if len(bad):
+        P = _minmax_smooth(P, quads, fixed, bad, bound)
+    return P, float(corner_jacobians(P, quads).min())
+
+
+def _swapped(P, quads, fixed, bound):
+    """Valence swaps (``_swap``) on the edges at the nodes of the quads under ``bound``."""
+    bad = corner_jacobians(P, quads).min(1) < bound
+    near = np.zeros(len(P), dtype=bool)
+    near[quads[bad].ravel()] = True
+    return swap_edges(P, quads, fixed, near=near)
+
+
+def _swap_candidates(quads, bad):
+    """Edge swaps at the edges of quads ``bad``: ``(q, r, two new quads)`` each.
+
+    The two quads at an interior edge ``(u, v)`` form a hexagon
+    ``H = [v, q2, q3, u, r2, r3]`` whose diagonal ``H0-H3`` the edge is; each
+    of the other two diagonals gives two new quads, unless it is an edge
+    already.
+    """
+    e = np.sort(np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    owner = np.tile(np.arange(len(quads)), 4)
+    edges = {}
+    for (u, v), q in zip(e.tolist(), owner.tolist()):
+        edges.setdefault((u, v), []).append(q)
+    out, seen = [], set()
+    for q in bad:
+        for k in range(4):
+            u, v = int(quads[q, k]), int(quads[q, (k + 1) % 4])
+            key = (min(u, v), max(u, v))
+            pair = edges.get(key, [])
+            if len(pair) != 2 or key in seen:
+                continue
+            seen.add(key)
+            r = pair[0] if pair[1] == q else pair[1]
+            qq = np.roll(quads[q], -k)  # u, v, q2, q3
+            rr = np.roll(quads[r], -int(np.flatnonzero(quads[r] == v)[0]))  # v, u, r2, r3
+            H = [int(qq[1]), int(qq[2]), int(qq[3]), int(qq[0]), int(rr[2]), int(rr[3])]
+            if len(set(H)) < 6:
+                continue
+            for i in (1, 2):
+                if (min(H[i], H[i + 3]), max(H[i], H[i + 3])) in edges:
+                    continue
+                new = np.array([[H[(j + t) % 6] for t in range(4)] for j in (i, i + 3)])
+                out.append((int(q), int(r), new))
+    return out
+
+
+def _deficit(P, quads, bound):
+    """The face's worst corner and its total shortfall under ``bound`` (over quads)."""
+    q = corner_jacobians(P, quads).min(1)
+    return float(q.min()), float(np.minimum(q - bound, 0.0).sum())
+
+
+def _angle_swaps(P, quads, fixed, bound):
+    """The one edge swap at the worst quads that most lowers the shortfall under ``bound``.
+
+    Each candidate (``_swap_candidates``, at the ``_SWAP_QUADS`` worst quads)
+    is made and its two quads briefly min-max smoothed; the best one, if it
+    lowers the face's total shortfall under the bound without lowering its
+    worst corner, is smoothed in full and returned as ``(worst, P, quads)``,
+    else ``None``. Unlike ``_swap`` this counts angles, not valences, and may
+    take a quad from a boundary node or give it one.
+    """
+    q_min = corner_jacobians(P, quads).min(1)
+    worst, deficit = float(q_min.min()), float(np.minimum(q_min - bound, 0.0).sum())
+    bad = np.argsort(q_min)[:_SWAP_QUADS]
+    bad = bad[q_min[bad] < bound]
+    best = None
+    for q, r, new in _swap_candidates(quads, bad):
+        if corner_jacobians(P, new).min() <= 0:
+            continue
+        Qs = quads.copy()
+        Qs[q], Qs[r] = new
+        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, _QUICK)
+        w, d = _deficit(Ps, Qs, bound)
+        if w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
+            best = (d, Ps, Qs)
+    if best is None:
+        return None
+    _, Ps, Qs = best
+    Ps, w = _polished(Ps, Qs, fixed, bound)
+    return w, Ps, Qs
+
+
+def improve_worst(P, quads, h, n_fixed, bound, sj=None):
+    """Raise the quads under ``bound`` (see the module docstring); return ``P, quads, h``.
+
+    ``P[:n_fixed]`` are the fixed boundary nodes; ``sj`` the corner scaled
+    Jacobians of ``quads`` if already known. New nodes (pillows) get the size
+    of the quad they come from; the caller re-evaluates the field if it moved
+    nodes. Returns the inputs themselves when no quad is under the bound.
+    """
+    if sj is None:
+        sj = corner_jacobians(P, quads)
+    if sj.min() >= bound:
+        return P, quads, h
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[:n_fixed] = True
+    # candidates: the mesh as it is, with swaps near its bad quads, and with
+    # its lone flat boundary corners pillowed (then swaps); each min-max
+    # smoothed, the one with the best worst corner kept (ties: the plainer)
+    cands = [(P, quads, h, fixed)]
+    Q2 = _swapped(P, quads, fixed, bound)
+    if not np.array_equal(Q2, quads):
+        cands.append((P, Q2, h, fixed))
+    flat = _flat_fixed_corners(P, quads, fixed, sj, bound)
+    if len(flat):
+        P3, Q3, h3, f3 = pillow(P, quads, h, fixed, flat)
+        cands.append((P3, _swapped(P3, Q3, f3, bound), h3, f3))
+    best = None
+    for Pc, Qc, hc, fc in cands:
+        Pc, worst = _polished(Pc, Qc, fc, bound)
+        if best is None or worst > best[0] + _GAIN:
+            best = (worst, Pc, Qc, hc, fc)
+        if worst >= bound:
+            break
+    # then angle swaps on the best, one at a time, while the shortfall drops
+    for _ in range(_SWAP_ROUNDS):
+        if best[0] >= bound:
+            break
+        worst, Pc, Qc, hc, fc = best
+        found = _angle_swaps(Pc, Qc, fc, bound)
+        if found is None or found[0] < worst - _GAIN:
+            break
+        best = (*found, hc, fc)
+    return best[1], best[2], best[3]
