@@ -18,14 +18,7 @@ import numpy as np
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
 from ._makeup import make_up
-from ._mapped import (
-    CORNER_TURN,
-    corner_bound,
-    follows_size,
-    interior_angles,
-    try_mapped,
-    try_submapped,
-)
+from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
@@ -79,7 +72,7 @@ class FaceOptions:
     retry_quality, retry_margin : float
         The variants are tried only when the first valid mesh has a corner
         whose scaled Jacobian is below ``retry_quality`` and below what the
-        face's corners allow (``min(0.6, 0.9 sin θ_min)``, ``_mapped.corner_bound``)
+        face's corners allow (``min(0.6, 0.9 sin θ_min)``, ``_worst.face_bound``)
         plus ``retry_margin``: on real parts most faces mesh well the first
         time, and four pipelines per face were most of the time spent on them.
         Measured on the 13 parts of ``../shared/real-step`` (183 faces through
@@ -209,7 +202,7 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
     lattices = {}
-    good_enough = min(opt.retry_quality, _corner_bound(loops) + opt.retry_margin)
+    good_enough = min(opt.retry_quality, face_bound(loops) + opt.retry_margin)
     for w, g in ((w, g) for w in weights for g in guards):
         if best is not None and (nb > opt.retry_below or best[0] >= good_enough):
             break
@@ -230,16 +223,6 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         if size.constant is None:
             h = size(P)
     return P, quads, h
-
-
-def _corner_bound(loops) -> float:
-    """``min(0.6, 0.9 sin θ_min)`` over the corners (turns above 30°) of every loop."""
-    bounds = []
-    for X in loops:
-        corners = np.flatnonzero(interior_angles(X) < np.pi - CORNER_TURN)
-        if len(corners):
-            bounds.append(corner_bound(X, corners))
-    return min(bounds, default=0.6)
 
 
 def _sharp_tips(loops, tip_angle):
