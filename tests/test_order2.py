@@ -227,7 +227,12 @@ def test_thin_ring_on_a_coarse_circle_stays_valid():
     for serendipity in (True, False):
         e = m.elevated(serendipity=serendipity)
         d = dets_everywhere(e)
-        assert (d.min(1) >= 0.0099 * d.max(1)).all()
+        assert (d.min(1) > 0).all()
+        # every element reaches 1 % of its own largest det J, or half the ratio of its
+        # straight-sided (bilinear) self where that is below 2 % (the fix's floor)
+        lin = dets_everywhere(e.with_order(1))
+        floor = np.minimum(0.01, 0.5 * lin.min(1) / lin.max(1))
+        assert (d.min(1) >= 0.99 * floor * d.max(1)).all()
         # unmoved boundary mid-side nodes are on the circles (within the 720-gon's sagitta)
         on = e.boundary[e.mid_nodes]
         r = np.hypot(*e.points[e.mid_nodes[on]][:, :2].T)

@@ -360,8 +360,9 @@ def test_poor_elements_are_refined_locally(monkeypatch):
     raw = check_mesh(cadquad.mesh(_HAIRPIN, h, worst_pass=False), _HAIRPIN)
     assert raw["sj_min"] < 0.2 < 0.3 < stats["sj_min"], (raw["sj_min"], stats["sj_min"])
     assert stats["n_quads"] < 1.5 * raw["n_quads"]  # local, not a refined face
-    # ... and without the refinement rounds it does as well
-    assert check_mesh(cadquad.mesh(_HAIRPIN, h), _HAIRPIN)["sj_min"] > 0.3
+    # ... and with the worst-element pass as well (the default) it is better still
+    monkeypatch.undo()
+    assert check_mesh(cadquad.mesh(_HAIRPIN, h), _HAIRPIN)["sj_min"] > stats["sj_min"]
 
 
 @pytest.mark.parametrize("degrees", [15.0, 25.0, 40.0])
