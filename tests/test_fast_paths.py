@@ -127,7 +127,9 @@ def test_mapped_off_runs_the_general_pipeline():
     assert cadquad.quality(b).sj_min > 0.5
 
 
-def test_variants_run_only_when_the_first_mesh_is_poor(monkeypatch):
+@pytest.fixture
+def pipeline_calls(monkeypatch):
+    """A list that gets one entry per run of the face pipeline (one eq. (1) variant)."""
     calls = []
     real = face_mod._pipeline
 
@@ -136,6 +138,11 @@ def test_variants_run_only_when_the_first_mesh_is_poor(monkeypatch):
         return real(*args, **kw)
 
     monkeypatch.setattr(face_mod, "_pipeline", counting)
+    return calls
+
+
+def test_variants_run_only_when_the_first_mesh_is_poor(pipeline_calls):
+    calls = pipeline_calls
     good = Point(0, 0).buffer(1.0, quad_segs=16)  # a disc meshes well at once
     cadquad.mesh(good, size=0.3)
     assert len(calls) == 1
@@ -144,15 +151,8 @@ def test_variants_run_only_when_the_first_mesh_is_poor(monkeypatch):
     assert len(calls) == 4
 
 
-def test_no_variants_for_a_face_already_as_good_as_its_corners_allow(monkeypatch):
-    calls = []
-    real = face_mod._pipeline
-
-    def counting(*args, **kw):
-        calls.append(1)
-        return real(*args, **kw)
-
-    monkeypatch.setattr(face_mod, "_pipeline", counting)
+def test_no_variants_for_a_face_already_as_good_as_its_corners_allow(pipeline_calls):
+    calls = pipeline_calls
     # a plate with a hole: its 90° corners bound a mesh at 0.6, and its first mesh is
     # better than that by more than the margin; below 0.75 it would retry before
     plate = box(0, 0, 2, 1).difference(Point(0.7, 0.5).buffer(0.2))
