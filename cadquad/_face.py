@@ -202,7 +202,8 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     weights += [w for w in opt.retry_weights if w != weights[0]]
     best, first_error = None, None
     lattices = {}
-    good_enough = min(opt.retry_quality, face_bound(loops) + opt.retry_margin)
+    bound = face_bound(loops)
+    good_enough = min(opt.retry_quality, bound + opt.retry_margin)
     for w, g in ((w, g) for w in weights for g in guards):
         if best is not None and (nb > opt.retry_below or best[0] >= good_enough):
             break
@@ -218,7 +219,7 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     if best is None:
         raise first_error
     worst, P, quads, h = best
-    if opt.smooth and opt.worst_pass and worst < (bound := face_bound(loops)):
+    if opt.smooth and opt.worst_pass and worst < bound:
         P, quads, h = improve_worst(P, quads, h, nb, bound)
         if size.constant is None:
             h = size(P)

@@ -715,16 +715,8 @@ def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains, gmax):
             b = quads[k, (i + 1) % 4]
             if d[a] + d[b] < -(gmax // 2):
                 continue
-            k2 = -1
-            count = 0
-            for s in range(cnt[a]):
-                j = inc[a, s]
-                if j == k:
-                    continue
-                if quads[j, 0] == b or quads[j, 1] == b or quads[j, 2] == b or quads[j, 3] == b:
-                    k2 = j
-                    count += 1
-            if count != 1:
+            k2 = _edge_mate(quads, inc, cnt, k, a, b)
+            if k2 < 0:
                 continue
             dup = False
             for e in range(nd):
@@ -750,16 +742,7 @@ def _g_swaps(quads, inc, cnt, d, nodes, nn, out, gains, gmax):
                 if g <= gmax:
                     if n == out.shape[0]:
                         return -1
-                    out[n, 0] = k
-                    out[n, 1] = k2
-                    for x in range(4):
-                        out[n, 2 + x] = hexa[(sdiag + x) % 6]
-                    for x in range(4):
-                        out[n, 6 + x] = hexa[(sdiag + 3 + x) % 6]
-                    out[n, 10] = a
-                    out[n, 11] = b
-                    out[n, 12] = hexa[sdiag]
-                    out[n, 13] = hexa[sdiag + 3]
+                    _put_swap(out[n], k, k2, hexa, sdiag, a, b)
                     gains[n] = g
                     n += 1
     return n
@@ -1875,6 +1858,33 @@ def _l_undo(quads, inc, cnt, d, val, alive, P, log, flog, nlog, mark):
 
 
 @nb.njit(cache=True)
+def _edge_mate(quads, inc, cnt, k, a, b):
+    """The one other quad at edge a-b of quad ``k`` (incidence of ``a``), or -1."""
+    k2 = -1
+    count = 0
+    for s in range(cnt[a]):
+        j = inc[a, s]
+        if j != k and _l_in(quads, j, b):
+            k2 = j
+            count += 1
+    return k2 if count == 1 else -1
+
+
+@nb.njit(cache=True)
+def _put_swap(row, k, k2, hexa, sdiag, a, b):
+    """A swap's record: its two quads, the two new quads, the old and the new diagonal."""
+    row[0] = k
+    row[1] = k2
+    for x in range(4):
+        row[2 + x] = hexa[(sdiag + x) % 6]
+        row[6 + x] = hexa[(sdiag + 3 + x) % 6]
+    row[10] = a
+    row[11] = b
+    row[12] = hexa[sdiag]
+    row[13] = hexa[sdiag + 3]
+
+
+@nb.njit(cache=True)
 def _l_in(quads, j, v):
     return quads[j, 0] == v or quads[j, 1] == v or quads[j, 2] == v or quads[j, 3] == v
 
@@ -1892,16 +1902,8 @@ def _l_moves(quads, inc, cnt, val, fix, alive, ks, nk, out):
         for i in range(4):
             a = quads[k, i]
             b = quads[k, (i + 1) % 4]
-            k2 = -1
-            count = 0
-            for s in range(cnt[a]):
-                j = inc[a, s]
-                if j == k:
-                    continue
-                if _l_in(quads, j, b):
-                    k2 = j
-                    count += 1
-            if count != 1:
+            k2 = _edge_mate(quads, inc, cnt, k, a, b)
+            if k2 < 0:
                 continue
             jb = 0
             while quads[k2, jb] != b:
@@ -1912,16 +1914,7 @@ def _l_moves(quads, inc, cnt, val, fix, alive, ks, nk, out):
                 continue
             for sdiag in (1, 2):
                 out[n, 0] = 0
-                out[n, 1] = k
-                out[n, 2] = k2
-                for x in range(4):
-                    out[n, 3 + x] = hexa[(sdiag + x) % 6]
-                for x in range(4):
-                    out[n, 7 + x] = hexa[(sdiag + 3 + x) % 6]
-                out[n, 11] = a
-                out[n, 12] = b
-                out[n, 13] = hexa[sdiag]
-                out[n, 14] = hexa[sdiag + 3]
+                _put_swap(out[n, 1:], k, k2, hexa, sdiag, a, b)
                 n += 1
         # collapses_of(k)
         for i in range(2):

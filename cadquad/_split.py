@@ -302,6 +302,7 @@ class _Splitter:
         self.size = size
         self.lattice = lattice
         self._lchar = None  # eq. (4)'s length scale while holes are joined
+        self._hole_frames: dict = {}  # per unjoined hole (by its first node): _hole_frame
         self.opt = options
         self.kernels = kernels
         w = options.weights
@@ -361,7 +362,9 @@ class _Splitter:
         holes = list(loops[1:])
         if not holes:
             return merged
-        self._lchar = None
+        # eq. (4)'s length scale: the outer loop's box, which holds every other node
+        self._lchar = float(np.hypot(*np.ptp(self.nodes.xy[merged], axis=0)))
+        self._hole_frames = {}
         ea, eb = self._edges(merged, holes)
         frame = self._merged_frame(merged)
         states = [self._bridge_state(merged, frame, hole, (ea, eb)) for hole in holes]
@@ -438,8 +441,7 @@ class _Splitter:
         xy = self.nodes.xy
         nxa, tha, sca = frame
         Xa, Xb = xy[merged[rows]], xy[hole]
-        nxb, _, thb = _loop_frame(Xb)
-        sc_b = node_score(thb, self.nodes.fixed[hole], self.nodes.degree[hole] + 1)
+        nxb, thb, sc_b = self._hole_frame(hole)
         lchar = self._lchar
         w = self.opt.weights
         m = self.opt.min_line_angle
@@ -471,6 +473,15 @@ class _Splitter:
             )
         return obj.reshape(na, nb), strict.reshape(na, nb), loose.reshape(na, nb)
 
+    def _hole_frame(self, hole):
+        """A hole's edge vectors, angles and node scores: fixed until it is joined."""
+        key = int(hole[0])
+        if key not in self._hole_frames:
+            nxb, _, thb = _loop_frame(self.nodes.xy[hole])
+            sc_b = node_score(thb, self.nodes.fixed[hole], self.nodes.degree[hole] + 1)
+            self._hole_frames[key] = (nxb, thb, sc_b)
+        return self._hole_frames[key]
+
     def _first_visible(self, merged, rows, hole, scored, strict_mode, edges):
         """``(obj, position, j)`` of the best pair not crossing ``edges``, or None.
 
@@ -497,10 +508,6 @@ class _Splitter:
 
     def _bridge_state(self, merged, frame, hole, edges) -> _BridgeState:
         """A hole's best bridge to the whole merged loop, and its count of strict pairs."""
-        if self._lchar is None:
-            # eq. (4)'s length scale: the outer loop's box, which holds every other node
-            allx = self.nodes.xy[merged]
-            self._lchar = float(np.hypot(*(allx.max(0) - allx.min(0))))
         rows = np.arange(len(merged))
         sc = _Scored(*self._score_rows(merged, frame, rows, hole))
         n_strict = int(sc.strict.sum())

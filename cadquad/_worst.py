@@ -30,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._geom2d import corner_jacobians
+from ._mapped import interior_angles
 from ._repair import pillow
 from ._smooth import color_nodes
 from ._swap import swap_edges
@@ -64,14 +65,7 @@ def face_bound(loops) -> float:
     corners past 90° count as 90°, since a quad corner there can always be
     split into two that are not sharper.
     """
-    theta = np.pi / 2
-    for X in loops:
-        X = np.asarray(X, dtype=np.float64)
-        nxt = np.roll(X, -1, axis=0) - X
-        prv = np.roll(X, 1, axis=0) - X
-        ang = np.arctan2(nxt[:, 0] * prv[:, 1] - nxt[:, 1] * prv[:, 0], (nxt * prv).sum(1))
-        ang = np.where(ang < 0, ang + 2 * np.pi, ang)
-        theta = min(theta, float(ang.min()))
+    theta = min([np.pi / 2] + [float(interior_angles(np.asarray(X, float)).min()) for X in loops])
     return float(min(0.6, 0.9 * np.sin(theta)))
 
 

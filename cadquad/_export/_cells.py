@@ -247,14 +247,19 @@ def planar_quads_ccw(mesh) -> np.ndarray:
     A face whose normal is -z has clockwise quads in x-y; plane elements
     need a positive Jacobian, so those quads are reversed (0, 3, 2, 1).
     """
-    pts = np.asarray(mesh.points, dtype=np.float64)
     q = np.asarray(mesh.quads, dtype=np.int64).copy()
-    x = pts[q, 0]
-    y = pts[q, 1]
-    area2 = (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(1)
-    flip = area2 < 0
+    flip = _clockwise(mesh)
     q[flip] = q[flip][:, [0, 3, 2, 1]]
     return q
+
+
+def _clockwise(mesh) -> np.ndarray:
+    """(M,) bool: the corner quads that turn clockwise in x-y."""
+    pts = np.asarray(mesh.points, dtype=np.float64)
+    q = np.asarray(mesh.quads, dtype=np.int64)
+    x = pts[q, 0]
+    y = pts[q, 1]
+    return (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(1) < 0
 
 
 #: the node permutation that reverses a quad's orientation, keeping node 0 first:
@@ -268,12 +273,7 @@ def planar_elements_ccw(mesh) -> np.ndarray:
     As :func:`planar_quads_ccw`, for first- and second-order quads: a
     reversed quad keeps each mid-side node on its edge.
     """
-    pts = np.asarray(mesh.points, dtype=np.float64)
-    q = np.asarray(mesh.quads, dtype=np.int64)
     e = np.asarray(mesh.elements, dtype=np.int64).copy()
-    x = pts[q, 0]
-    y = pts[q, 1]
-    area2 = (x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y).sum(1)
-    flip = area2 < 0
+    flip = _clockwise(mesh)
     e[flip] = e[flip][:, FLIP[: e.shape[1]]]
     return e
