@@ -34,6 +34,7 @@ import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -44,11 +45,13 @@ from cadquad._errors import (
     CadquadError,
     DependencyError,
     GeometryError,
+    MeshingError,
     TooManyElementsError,
 )
 from cadquad._parity import fix_global_parity
 from cadquad._quadmesh import FaceMesh, QuadMesh
 from cadquad._sizes import SizeFunction, as_size_function
+from cadquad._surface import SurfaceMap, flat_size
 from cadquad._warn import warn
 
 
@@ -461,6 +464,17 @@ class _Face:
     is_plane: bool  # a true Geom_Plane: plane coordinates are the surface (u, v)
     wires: list = field(default_factory=list)  # per wire: list of (edge id, forward?)
     area: float = 0.0
+    # a curved face: its flattening (cadquad._surface) and, per wire, the edges as the
+    # wire uses them (their orientation picks the pcurve: a seam has two)
+    smap: SurfaceMap | None = None
+    used_edges: list = field(default_factory=list)
+    flip: bool = False  # its flat plane's counter-clockwise is clockwise about its normal
+
+    def to_model(self, xy) -> np.ndarray:
+        """Model-space points of the face's plane (or flat) coordinates ``(K, 2)``."""
+        if self.smap is None:
+            return _PlaneMap(self.origin, self.x_axis, self.y_axis)(xy)
+        return _surface_points(self.shape, self.smap.uv(xy))
 
 
 def _vec(p) -> np.ndarray:
@@ -512,33 +526,197 @@ def _plane_frame(face):
     return (origin, x_axis, y_axis, normal, flip, is_plane), None
 
 
-def _face_wires(face, emap) -> list[list[tuple[int, bool]]]:
-    """Per wire of ``face``: its edge uses (edge id, forward?) in walking order."""
+# curved faces: the flattening each is meshed in (cadquad._surface)
+_REVOLVED = {
+    GeomAbs_SurfaceType.GeomAbs_Cylinder: "cylinder",
+    GeomAbs_SurfaceType.GeomAbs_Cone: "cone",
+    GeomAbs_SurfaceType.GeomAbs_Sphere: "sphere",
+    GeomAbs_SurfaceType.GeomAbs_Torus: "torus",
+    GeomAbs_SurfaceType.GeomAbs_SurfaceOfRevolution: "revolution",
+}
+_MERIDIAN_SAMPLES = 513  # meridian table of a curved surface of revolution
+_GRID = 17  # arc-length grid per direction of any other surface
+
+
+def _surface_name(stype) -> str:
+    return str(stype.name).replace("GeomAbs_", "").replace("Surface", "").lower() or "other"
+
+
+def _axis_of(surf, stype):
+    if stype == GeomAbs_SurfaceType.GeomAbs_Cylinder:
+        return surf.Cylinder().Axis()
+    if stype == GeomAbs_SurfaceType.GeomAbs_Cone:
+        return surf.Cone().Axis()
+    if stype == GeomAbs_SurfaceType.GeomAbs_Sphere:
+        return surf.Sphere().Position().Axis()
+    if stype == GeomAbs_SurfaceType.GeomAbs_Torus:
+        return surf.Torus().Axis()
+    return surf.AxeOfRevolution()
+
+
+def _uv_box(face, surf):
+    """The face's parameter box, widened a little inside the surface's own bounds
+    (pcurve ends may lie just outside the box the kernel reports)."""
+    umin, umax, vmin, vmax = BRepTools.UVBounds_s(face)
+    du, dv = 1e-3 * (umax - umin), 1e-3 * (vmax - vmin)
+    lo_u, hi_u = surf.FirstUParameter(), surf.LastUParameter()
+    lo_v, hi_v = surf.FirstVParameter(), surf.LastVParameter()
+    return (
+        max(umin - du, lo_u),
+        min(umax + du, hi_u),
+        max(vmin - dv, lo_v),
+        min(vmax + dv, hi_v),
+        (umin, umax),
+    )
+
+
+class _NoFlattening(Exception):
+    """A curved face no flattening fits (its reason is the skip reason)."""
+
+
+def _revolved_map(face, surf, stype, degenerate: bool):
+    """The flattening of a surface of revolution, or None if its u is not a plain rotation."""
+    from cadquad._surface import Conformal, Unrolled
+
+    kind = _REVOLVED[stype]
+    ax = _axis_of(surf, stype)
+    origin, z_axis = _vec(ax.Location()), _vec(ax.Direction())
+    u0, u1, v0, v1, u_face = _uv_box(face, surf)
+    straight = kind in ("cylinder", "cone")
+    v = np.linspace(v0, v1, 2 if straight else _MERIDIAN_SAMPLES)
+    pts = np.array([_vec(surf.Value(u0, float(t))) for t in v])
+    d = pts - origin
+    z = d @ z_axis
+    radial = d - z[:, None] * z_axis
+    rho = np.linalg.norm(radial, axis=1)
+    far = int(np.argmax(rho))
+    if rho[far] <= 0:
+        return None
+    x_ref = radial[far] / rho[far]
+    q = _vec(surf.Value(u0 + 0.5 * math.pi, float(v[far]))) - origin
+    q -= (q @ z_axis) * z_axis
+    y_ref = q / np.linalg.norm(q)
+    c, s = math.cos(u0), math.sin(u0)
+    frame = (origin, c * x_ref - s * y_ref, s * x_ref + c * y_ref, z_axis)
+    try:
+        smap = (Unrolled if straight else Conformal)(kind, frame, v, rho, z, u_face)
+    except ValueError as exc:  # a face that reaches the axis at both ends (a whole sphere)
+        raise _NoFlattening(f"{kind} face that {exc}: not supported yet") from None
+    if degenerate and smap.layout == "strip":
+        return None  # a degenerated edge off the axis: the strip would open it
+    # the table is the surface only if u is a rotation of one planar meridian
+    probe = np.array([[u0 + 0.3 * (u1 - u0), v0 + 0.7 * (v1 - v0)], [u1, 0.5 * (v0 + v1)]])
+    got = np.array([_vec(surf.Value(float(a), float(b))) for a, b in probe])
+    scale = 1.0 + float(rho.max()) + float(np.ptp(z))
+    if np.abs(smap._model(probe[:, 0], probe[:, 1]) - got).max() > 1e-6 * scale:
+        return None
+    return smap
+
+
+def _arclength_map(face, surf, stype):
+    from cadquad._surface import ArcLength
+    from OCP.gp import gp_Vec
+
+    u0, u1, v0, v1, _ = _uv_box(face, surf)
+    u, v = np.linspace(u0, u1, _GRID), np.linspace(v0, v1, _GRID)
+    pts = np.zeros((_GRID, _GRID, 3))
+    du, dv = np.zeros_like(pts), np.zeros_like(pts)
+    p, a, b = gp_Pnt(), gp_Vec(), gp_Vec()
+    for i, uu in enumerate(u.tolist()):
+        for j, vv in enumerate(v.tolist()):
+            surf.D1(uu, vv, p, a, b)
+            pts[i, j], du[i, j], dv[i, j] = _vec(p), _vec(a), _vec(b)
+    return ArcLength(_surface_name(stype), u, v, pts, du, dv)
+
+
+def _has_degenerated(face) -> bool:
+    from OCP.TopExp import TopExp_Explorer
+
+    exp = TopExp_Explorer(face, _EDGE)
+    while exp.More():
+        if BRep_Tool.Degenerated_s(TopoDS.Edge(exp.Current())):
+            return True
+        exp.Next()
+    return False
+
+
+def _surface_map(face):
+    """The flattening of a curved face (cadquad._surface), or the reason there is none."""
+    surf = BRepAdaptor_Surface(face, True)
+    stype = surf.GetType()
+    degenerate = _has_degenerated(face)
+    smap = None
+    if stype in _REVOLVED:
+        try:
+            smap = _revolved_map(face, surf, stype, degenerate)
+        except _NoFlattening as exc:
+            return None, str(exc)
+    if smap is None:
+        if degenerate:
+            return None, (
+                f"{_surface_name(stype)} surface with a degenerated edge (a pole) off any "
+                "axis of revolution: not supported"
+            )
+        smap = _arclength_map(face, surf, stype)
+        if not np.isfinite(smap.distortion):
+            return None, f"{_surface_name(stype)} surface singular on the face"
+    return smap, None
+
+
+def _surface_points(face, uv) -> np.ndarray:
+    """Model-space points of a face's surface at parameters ``uv`` (K, 2)."""
+    surf = BRepAdaptor_Surface(face, False)
+    return np.array([_vec(surf.Value(float(a), float(b))) for a, b in np.asarray(uv)]).reshape(
+        -1, 3
+    )
+
+
+def _surface_normals(face, uv) -> np.ndarray:
+    """Unit normals at ``uv`` facing out of the face (its orientation applied)."""
+    from OCP.gp import gp_Vec
+
+    surf = BRepAdaptor_Surface(face, False)
+    p, a, b = gp_Pnt(), gp_Vec(), gp_Vec()
+    out = np.zeros((len(uv), 3))
+    for k, (x, y) in enumerate(np.asarray(uv).tolist()):
+        surf.D1(x, y, p, a, b)
+        out[k] = np.cross(_vec(a), _vec(b))
+    out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
+    return -out if face.Orientation() == _REVERSED else out
+
+
+def _face_wires(face, emap):
+    """Per wire of ``face``: its edge uses (edge id, forward?) in walking order, and the
+    edges as used (their orientation selects a seam's pcurve)."""
     with _kernel_guard("walking its wires"):
         return _walk_wires(face, emap)
 
 
-def _walk_wires(face, emap) -> list[list[tuple[int, bool]]]:
-    wires = []
+def _walk_wires(face, emap):
+    wires, used = [], []
     it = TopoDS_Iterator(face)
     while it.More():
         w = it.Value()
         it.Next()
         if w.ShapeType() != TopAbs_ShapeEnum.TopAbs_WIRE:
             continue
-        uses = []
+        uses, edges = [], []
         wexp = BRepTools_WireExplorer(TopoDS.Wire(w), face)
         while wexp.More():
             e = wexp.Current()
-            # REVERSED: the wire walks the edge against its parameter
-            forward = wexp.Orientation() != _REVERSED
+            # REVERSED: the wire walks the edge against its parameter. The edge's own
+            # orientation, not the explorer's: on a closed edge (a circle, a seam) the
+            # explorer cannot tell the direction from the vertices
+            forward = e.Orientation() != _REVERSED
             wexp.Next()
             if BRep_Tool.Degenerated_s(e):
                 continue
             uses.append((emap.FindIndex(e), forward))
+            edges.append(e)
         if uses:
             wires.append(uses)
-    return wires
+            used.append(edges)
+    return wires, used
 
 
 class _Model:
@@ -558,14 +736,18 @@ class _Model:
         self.failed: dict[int, str] = {}  # OCCT failed on the face (errors="skip")
         self.edges: dict[int, _Edge] = {}
 
-    def classify(self, errors: str = "raise"):
-        """Planar faces into ``faces``, the others into ``skipped`` with the reason."""
+    def classify(self, errors: str = "raise", curved: bool = True):
+        """Faces to mesh into ``faces`` (planar ones, and curved ones with their
+        flattening when ``curved``), the others into ``skipped`` with the reason."""
         for fid in range(1, self.fmap.Extent() + 1):
             face = TopoDS.Face(self.fmap.FindKey(fid))
+            smap = None
             try:
                 with _kernel_guard("reading its surface", f"face {fid}"):
                     frame, reason = _plane_frame(face)
-                    if frame is not None:
+                    if frame is None and reason != _TESSELLATED and curved:
+                        smap, reason = _surface_map(face)
+                    if frame is not None or smap is not None:
                         props = GProp_GProps()
                         BRepGProp.SurfaceProperties_s(face, props)
             except CADError as exc:
@@ -573,8 +755,17 @@ class _Model:
                     raise
                 self.failed[fid] = str(exc)
                 continue
-            if frame is None:
+            if frame is None and smap is None:
                 self.skipped[fid] = reason
+                continue
+            if smap is not None:
+                zero = np.zeros(3)
+                self.faces[fid] = _Face(
+                    fid, face, zero, zero, zero, zero, False, False, area=props.Mass(), smap=smap
+                )
+                # quads counter-clockwise in the flat plane face the surface normal
+                # if the flattening keeps (u, v)'s orientation
+                self.faces[fid].flip = (smap.orientation() < 0) != (face.Orientation() == _REVERSED)
                 continue
             origin, x_axis, y_axis, normal, flip, is_plane = frame
             self.faces[fid] = _Face(
@@ -594,13 +785,11 @@ class _Model:
             raise CADError(f"{where}no face could be meshed: {self.failed}")
         if self.skipped:
             listing = ", ".join(f"face {k}: {v}" for k, v in self.skipped.items())
-            warn(
-                f"cadquad meshes planar faces only; skipped {len(self.skipped)} face(s): {listing}"
-            )
+            warn(f"skipped {len(self.skipped)} face(s) cadquad cannot mesh: {listing}")
         if not self.faces:
             raise CADError(
-                f"{where}the shape has no planar face "
-                f"({len(self.skipped)} non-planar face(s) skipped)"
+                f"{where}the shape has no face cadquad can mesh "
+                f"({len(self.skipped)} face(s) skipped)"
             )
 
     def edge(self, eid) -> _Edge:
@@ -830,10 +1019,31 @@ def _signed_area(uv):
     return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
 
 
-def _orient_loops(face: _Face, loops, points):
-    """Map loops to the face frame; outer loop (largest area) first and CCW, holes CW."""
+def _pcurve_uv(model, face: _Face, loop: int, params) -> np.ndarray:
+    """Surface ``(u, v)`` of a loop's nodes, from the pcurves of the edges as the wire
+    uses them (a seam's two uses lie on its two pcurves)."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
+
+    out = np.zeros((len(params), 2))
+    k = 0
+    for (eid, _fwd), edge in zip(face.wires[loop], face.used_edges[loop]):
+        n = len(model.edges[eid].nodes) - 1  # the use's nodes, its last one left out
+        c2d = BRepAdaptor_Curve2d(edge, face.shape)
+        for j in range(k, k + n):
+            p = c2d.Value(float(params[j]))
+            out[j] = p.X(), p.Y()
+        k += n
+    return out
+
+
+def _orient_loops(face: _Face, loops, points, model=None):
+    """Map loops to the face frame (a curved face: to its flat plane, through each
+    node's pcurve); outer loop (largest area) first and CCW, holes CW."""
     frame_uv = []
-    for ids, _eids, _params in loops:
+    for w, (ids, _eids, params) in enumerate(loops):
+        if face.smap is not None:
+            frame_uv.append(face.smap.flat(_pcurve_uv(model, face, w, params)))
+            continue
         d = points[ids] - face.origin
         uv = np.column_stack([d @ face.x_axis, d @ face.y_axis])
         frame_uv.append(uv)
@@ -941,14 +1151,56 @@ def _mesh_face_job(job):
     """Mesh one face (runs in a worker process when an executor is given)."""
     from cadquad._face import mesh_face_loops
 
-    fid, loops_uv, size, origin, x_axis, y_axis, options = job
+    fid, loops_uv, size, to_model, options = job
     try:
-        sf = SizeFunction(size, to_model=_PlaneMap(origin, x_axis, y_axis))
+        # a curved face's size (a FlatSize) maps its flat plane to the model itself
+        sf = SizeFunction(size, to_model=to_model)
         result = mesh_face_loops(loops_uv, sf, options=options)
         pts, quads = result[0], result[1]
         return fid, np.asarray(pts, dtype=np.float64), np.asarray(quads, dtype=np.int64), None
     except CadquadError as exc:
         return fid, None, None, exc
+
+
+def _on_surface(face: _Face, loops, points, fid, pts2d, quads, exc):
+    """A curved face's flat mesh put on its surface, checked there.
+
+    The interior nodes go to the surface point of their ``(u, v)``; the
+    quads turn to face the outward normal. Each corner's scaled Jacobian is
+    measured in the tangent plane at the quad's centre (the surface normal
+    there, facing out of the face): the flat mesh is valid, but a flattening
+    that distorts, or a quad spanning a large turn of the surface, could
+    fold it on the part. A fold is returned as a MeshingError at the bad
+    quads, so that the repair refines there like for any other failure.
+
+    Returns ``(fid, pts2d, quads, exc)`` and ``(interior points, quads, normals)``.
+    """
+    nb = sum(len(ids) for ids, *_ in loops)
+    smap = face.smap
+    inner = _surface_points(face.shape, smap.uv(pts2d[nb:]))
+    if face.flip:
+        quads = np.ascontiguousarray(quads[:, ::-1])
+    centre = pts2d[quads].mean(axis=1)
+    normals = _surface_normals(face.shape, smap.uv(centre))
+    b_pts = points[np.concatenate([ids for ids, *_ in loops])]
+    P = np.vstack([b_pts, inner])
+    Q = P[quads]
+    e1 = np.roll(Q, -1, axis=1) - Q
+    e2 = np.roll(Q, 1, axis=1) - Q
+    l1, l2 = np.linalg.norm(e1, axis=2), np.linalg.norm(e2, axis=2)
+    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+    tiny = 1e-12 * (1.0 + float(np.abs(P).max()))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sj = cr / (l1 * l2)
+    bad = ~((sj > 0) & (l1 > tiny) & (l2 > tiny)).all(axis=1)
+    if bad.any():
+        err = MeshingError(
+            f"face {face.fid}: {int(bad.sum())} quad(s) fold over on the {smap.kind} surface "
+            f"(laid out as {smap.layout}, distortion {smap.distortion:.3g})",
+            where=centre[bad],
+        )
+        return (fid, None, None, err), None
+    return (fid, pts2d, quads, None), (inner, quads, normals)
 
 
 def _compacted(points, quads, boundary, faces, edge_nodes, vertex_nodes):
@@ -957,19 +1209,7 @@ def _compacted(points, quads, boundary, faces, edge_nodes, vertex_nodes):
     used[quads.ravel()] = True
     new = np.cumsum(used) - 1
     faces = {
-        fid: FaceMesh(
-            face_id=fm.face_id,
-            nodes=new[fm.nodes],
-            quads=fm.quads,
-            uv=fm.uv,
-            edge_ids=fm.edge_ids,
-            edge_params=fm.edge_params,
-            origin=fm.origin,
-            x_axis=fm.x_axis,
-            y_axis=fm.y_axis,
-            normal=fm.normal,
-        )
-        for fid, fm in faces.items()
+        fid: dataclasses.replace(fm, nodes=new[fm.nodes]) for fid, fm in faces.items()
     }
     edge_nodes = {e: new[ids] for e, ids in edge_nodes.items() if used[ids].all()}
     vertex_nodes = {v: int(new[k]) for v, k in vertex_nodes.items() if used[k]}
@@ -1063,7 +1303,7 @@ def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
 
     None: refining cannot help (a CAD face whose own wire crosses itself).
     """
-    to3d = _PlaneMap(face.origin, face.x_axis, face.y_axis)
+    to3d = face.to_model
     where = getattr(exc, "where", None)
     if where is not None and len(where):
         return to3d(np.asarray(where, dtype=np.float64)[:, :2])
@@ -1071,7 +1311,7 @@ def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
     if "self-intersecting" in str(exc):
         if not _valid_cad_face(face.shape):
             return None  # the CAD face itself crosses itself: no size can help
-        spots = _crossings([uv for *_, uv in _orient_loops(face, _face_loops(model, face), points)])
+        spots = _crossings([uv for *_, uv in _orient_loops(face, _face_loops(model, face), points, model)])
         if len(spots):
             return to3d(spots)
     return points[ids]  # nothing more precise: the whole boundary of the face
@@ -1154,6 +1394,8 @@ class _Discretization:
         """The size a face is meshed with: the user's, or the caps that reach it."""
         if self.field is None:
             return self.user_size
+        if face.smap is not None:
+            return self.field  # model-space caps; a curved face bulges out of its edges' box
         pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
         near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
         return self.user_size if near is None else near
@@ -1329,9 +1571,17 @@ def mesh_shape(
     progress=None,
     order: int = 1,
     serendipity: bool = True,
+    curved: bool = True,
     **face_options,
 ) -> QuadMesh:
-    """Conforming all-quad mesh of the planar faces of a CAD shape.
+    """Conforming all-quad mesh of the faces of a CAD shape.
+
+    Planar faces are meshed in their plane; curved faces (cylinders, cones,
+    spheres, tori, surfaces of revolution and extrusion, B-splines, offsets)
+    in a flattening of their surface (:mod:`cadquad._surface`: unrolled,
+    conformal or arc-length), their interior nodes put on the surface, and
+    every quad checked in the surface's tangent plane. Edges are placed once
+    for all faces, so the mesh of a closed solid is a closed shell.
 
     Parameters
     ----------
@@ -1364,6 +1614,8 @@ def mesh_shape(
     feature_angle : float, optional
         Accepted for symmetry with 2-D input and ignored: CAD vertices are
         always nodes and CAD edges are true curves, never resampled polylines.
+    curved : bool
+        Mesh curved faces too (default), or list them in ``skipped_faces``.
     progress : callable, optional
         ``progress(done, total)``: called with ``done = 0`` once the faces
         to mesh are known, then as each face is done (meshed, copied or
@@ -1378,8 +1630,9 @@ def mesh_shape(
     -------
     QuadMesh
         Points in 3-D; ``face_ids``, ``faces``, ``edge_nodes``, ``vertex_nodes``
-        keyed by the 1-based CAD ids; ``skipped_faces`` (non-planar) and
-        ``failed_faces`` (with ``errors="skip"``).
+        keyed by the 1-based CAD ids; ``skipped_faces`` (with the reason: a
+        surface no flattening fits, a tessellated face, or any curved face
+        with ``curved=False``) and ``failed_faces`` (with ``errors="skip"``).
 
     Raises
     ------
@@ -1400,7 +1653,7 @@ def mesh_shape(
     fopt = _face_options(face_options)
     shape = as_shape(shape_or_path)
     model = _Model(shape, _source(shape_or_path))
-    model.classify(errors)
+    model.classify(errors, curved=curved)
 
     if max_elements is not None:
         est = _estimate_elements(model, sf, errors)
@@ -1422,7 +1675,7 @@ def mesh_shape(
     # 1. topology of every planar face (walks the wires, checks that they close)
     for fid, face in list(model.faces.items()):
         try:
-            face.wires = _face_wires(face.shape, model.emap)
+            face.wires, face.used_edges = _face_wires(face.shape, model.emap)
             if not face.wires:
                 raise GeometryError(f"face {fid} has no boundary wire")
             _check_wires(model, face)
@@ -1470,7 +1723,9 @@ def mesh_shape(
         loops_uv = [uv for *_, uv in prepared[fid]]
         fsize = disc.face_size(face, prepared[fid])
         opt = repair_opt if in_repair else fopt
-        return (fid, loops_uv, fsize, face.origin, face.x_axis, face.y_axis, opt)
+        if face.smap is not None:
+            return (fid, loops_uv, flat_size(fsize, face.smap), None, opt)
+        return (fid, loops_uv, fsize, _PlaneMap(face.origin, face.x_axis, face.y_axis), opt)
 
     done = 0
     total = 0
@@ -1506,6 +1761,7 @@ def mesh_shape(
     # around its trouble spots; the edges the cap reaches are re-placed for every
     # face that uses them and only the faces whose loops changed are meshed again.
     prepared, results, pending = {}, {}, {}
+    lifted = {}  # curved faces: (interior points, quads, normals) on the surface
     ever_failed: set[int] = set()
     todo = sorted(model.faces)
     for rnd in range(_REPAIR_ROUNDS + 1):
@@ -1516,7 +1772,7 @@ def mesh_shape(
             results.pop(fid, None)
             pending.pop(fid, None)
             try:
-                loops = _orient_loops(face, _face_loops(model, face), points)
+                loops = _orient_loops(face, _face_loops(model, face), points, model)
                 _validate_loops(face, [uv for *_, uv in loops])
             except CadquadError as exc:
                 pending[fid] = (exc, _trouble(model, face, exc, points))
@@ -1528,7 +1784,8 @@ def mesh_shape(
             # an extrusion, patterned features) get congruent meshes when the size is
             # constant: OCCT keeps one triangulation per kernel face, so attach() is
             # then exact.
-            inst = _instances(model, prepared) if sf.constant is not None else {}
+            planar = {f: p for f, p in prepared.items() if model.faces[f].smap is None}
+            inst = _instances(model, planar) if sf.constant is not None else {}
             total = len(prepared)
             tick(0)
             results.update({r[0]: r for r in run([f for f in meshable if f not in inst])})
@@ -1547,6 +1804,10 @@ def mesh_shape(
         else:  # a repair round: progress counts each face once, as it was first meshed
             results.update({r[0]: r for r in run(meshable, count=False)})
         for fid in meshable:
+            if results[fid][3] is None and model.faces[fid].smap is not None:
+                results[fid], lifted[fid] = _on_surface(
+                    model.faces[fid], prepared[fid], points, *results[fid]
+                )
             exc = results[fid][3]
             if exc is not None:
                 pending[fid] = (exc, _trouble(model, model.faces[fid], exc, points))
@@ -1605,10 +1866,21 @@ def mesh_shape(
         n_in = len(pts2d) - nb
         inner_ids = np.arange(next_id, next_id + n_in, dtype=np.int64)
         next_id += n_in
-        to3d = _PlaneMap(face.origin, face.x_axis, face.y_axis)
-        extra.append(to3d(pts2d[nb:]))
         local = np.concatenate([b_ids, inner_ids])
         uv = np.vstack([np.concatenate([uv for *_, uv in loops]), pts2d[nb:]])
+        curved = {}
+        if face.smap is None:
+            extra.append(_PlaneMap(face.origin, face.x_axis, face.y_axis)(pts2d[nb:]))
+        else:
+            inner, quads, normals = lifted[fid]
+            extra.append(inner)
+            uv = face.smap.uv(uv)
+            curved = dict(
+                surface=face.smap.kind,
+                quad_normals=normals,
+                flattening=face.smap.layout,
+                distortion=face.smap.distortion,
+            )
         faces_out[fid] = FaceMesh(
             face_id=fid,
             nodes=local,
@@ -1620,6 +1892,7 @@ def mesh_shape(
             x_axis=face.x_axis,
             y_axis=face.y_axis,
             normal=face.normal,
+            **curved,
         )
         all_quads.append(local[quads])
         all_fids.append(np.full(len(quads), fid, dtype=np.int64))
@@ -1812,10 +2085,10 @@ def _edge_params(fm: FaceMesh, eid: int, nodes, u_first: float, u_last: float) -
     return out
 
 
-def estimate(shape_or_path, size) -> dict:
+def estimate(shape_or_path, size, *, curved: bool = True) -> dict:
     """What :func:`mesh_shape` would be asked to do, without meshing (``cadquad mesh`` prints it).
 
-    Keys: ``faces`` (planar faces), ``skipped`` (non-planar ones), ``quads``
+    Keys: ``faces`` (the faces it would mesh), ``skipped`` (the others), ``quads``
     (the estimate ``integral of dA / h^2`` that ``max_elements`` is checked
     against) and ``extent`` (the bounding-box sides, which tell a size in the
     wrong units at a glance).
@@ -1824,7 +2097,7 @@ def estimate(shape_or_path, size) -> dict:
     model = _Model(shape)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # mesh_shape warns about the skipped faces
-        model.classify()
+        model.classify(curved=curved)
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(shape, box, False, False)
     # corners rather than Get(): OCP 8 returns Get() as a struct it cannot convert

@@ -67,9 +67,10 @@ def mesh(
     progress=None,
     order: int = 1,
     serendipity: bool = True,
+    curved: bool = True,
     **options,
 ) -> QuadMesh:
-    """Mesh a planar domain or the planar faces of a CAD shape with quadrilaterals.
+    """Mesh a planar domain, or every face of a CAD shape, with quadrilaterals.
 
     Parameters
     ----------
@@ -103,6 +104,10 @@ def mesh(
         mid-side nodes on the true curves.
     serendipity : bool
         Second order: 8-node quads (default), or 9-node with False.
+    curved : bool
+        CAD input: mesh the curved faces too (default; each is meshed in a
+        flattening of its surface, see ``cadquad._surface``), or only the
+        planar ones (the others are then listed in ``mesh.skipped_faces``).
     **options
         Face options (:class:`cadquad._face.FaceOptions` and
         :class:`cadquad._split.SplitOptions` fields): ``makeup``,
@@ -136,6 +141,7 @@ def mesh(
             progress=progress,
             order=order,
             serendipity=serendipity,
+            curved=curved,
             **options,
         )
     fopt = face_options(**options)
@@ -153,18 +159,18 @@ def mesh(
     return out if order == 1 else out.elevated(serendipity=serendipity)
 
 
-def estimate(geometry, size) -> dict:
+def estimate(geometry, size, *, curved: bool = True) -> dict:
     """What :func:`mesh` would be asked to do, without meshing.
 
-    Keys: ``faces`` (planar CAD faces, or polygons), ``skipped``
-    (non-planar CAD faces), ``quads`` (the estimate ``∫dA/h²`` that
+    Keys: ``faces`` (CAD faces to mesh, or polygons), ``skipped``
+    (CAD faces it cannot mesh), ``quads`` (the estimate ``∫dA/h²`` that
     ``max_elements`` is checked against) and ``extent`` (the sides of the
     bounding box: a size in the wrong units shows at a glance).
     """
     if _is_cad(geometry):
         from .adapters import ocp
 
-        return ocp.estimate(geometry, size)
+        return ocp.estimate(geometry, size, curved=curved)
     polygons = parse_geometry(geometry)
     bounds = np.array([p.bounds for p in polygons])
     lo, hi = bounds[:, :2].min(0), bounds[:, 2:].max(0)

@@ -350,6 +350,8 @@ def _cmd_mesh(args, parser) -> int:
     options = {"errors": args.errors, "max_elements": limit}
     if args.order == 2:
         options["order"] = 2
+    if args.planar_only:
+        options["curved"] = False
     if args.feature_angle is not None:
         options["feature_angle"] = args.feature_angle
     if args.workers is not None:
@@ -357,11 +359,11 @@ def _cmd_mesh(args, parser) -> int:
 
     # say what is about to happen before it happens: a size in the wrong units
     # shows here as millions of quads, not as minutes of silence
-    est = estimate(geometry, size)
+    est = estimate(geometry, size, curved=not args.planar_only)
     unit = "faces" if is_cad else "polygons"
     n = est["faces"]
     at = f"size {args.size:g}" if args.size_field is None else f"the sizes of {args.size_field}"
-    skipped = f" ({est['skipped']} non-planar skipped)" if est["skipped"] else ""
+    skipped = f" ({est['skipped']} skipped)" if est["skipped"] else ""
     if not args.quiet:
         print(
             f"cadquad: {Path(args.input).name}: {n} {unit if n != 1 else unit[:-1]}{skipped}, "
@@ -576,6 +578,11 @@ def build_parser() -> argparse.ArgumentParser:
         choices=[1, 2],
         default=1,
         help="2: 8-node quads, mid-side nodes on the true curves (default 1)",
+    )
+    m.add_argument(
+        "--planar-only",
+        action="store_true",
+        help="CAD input: mesh the planar faces only (curved ones are listed as skipped)",
     )
     m.add_argument("--msh-version", choices=["4.1", "2.2"], help=".msh version (default 4.1)")
     m.add_argument(

@@ -124,7 +124,7 @@ def quad_normals(mesh) -> np.ndarray:
     fids = np.asarray(mesh.face_ids)
     for fid, face in mesh.faces.items():
         sel = fids == fid
-        n[sel] = face.normal
+        n[sel] = face.normals()
     ln = np.linalg.norm(n, axis=1, keepdims=True)
     return n / np.where(ln > 0, ln, 1.0)
 

@@ -65,7 +65,22 @@ class FaceMesh:
     edge_params : (n,) float64
         Curve parameter of each boundary node on ``edge_ids``; NaN inside.
     origin, x_axis, y_axis, normal : (3,) float64
-        The face plane frame: ``point = origin + u * x_axis + v * y_axis``.
+        The face plane frame: ``point = origin + u * x_axis + v * y_axis``
+        (zeros on a curved face).
+    surface : str
+        ``"plane"``, or the kind of a curved face's surface (``"cylinder"``,
+        ``"cone"``, ``"sphere"``, ``"torus"``, ``"revolution"``, ``"bspline"``, ...).
+        On a curved face ``uv`` holds the surface parameters ``(u, v)`` of the
+        nodes; a seam's nodes appear twice in ``nodes``, once per side (with
+        their two ``(u, v)``), as a kernel's triangulation of a periodic face has them.
+    quad_normals : (m, 3) float64 or None
+        A curved face's unit surface normal at each quad's centre, facing out
+        of the face; None on a planar face (``normal`` holds).
+    flattening : str
+        How a curved face was laid flat to be meshed (``cadquad._surface``):
+        ``"strip"``, ``"sector"`` (unrolled), ``"polar"``, ``"arc length"``.
+    distortion : float
+        The flattening's worst stretch ratio of a square (1: isometric or conformal).
     """
 
     face_id: int
@@ -78,6 +93,10 @@ class FaceMesh:
     x_axis: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     y_axis: np.ndarray = field(default_factory=lambda: np.array([0.0, 1.0, 0.0]))
     normal: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    surface: str = "plane"
+    quad_normals: np.ndarray | None = None
+    flattening: str = ""
+    distortion: float = 1.0
 
     def __post_init__(self):
         object.__setattr__(self, "nodes", _frozen(self.nodes, np.int64, (0,)))
@@ -87,6 +106,16 @@ class FaceMesh:
         object.__setattr__(self, "edge_params", _frozen(self.edge_params, np.float64, (0,)))
         for name in ("origin", "x_axis", "y_axis", "normal"):
             object.__setattr__(self, name, _frozen(getattr(self, name), np.float64))
+        if self.quad_normals is not None:
+            object.__setattr__(
+                self, "quad_normals", _frozen(self.quad_normals, np.float64, (0, 3))
+            )
+
+    def normals(self) -> np.ndarray:
+        """(m, 3) unit normal each quad faces: the plane's, or the surface's at its centre."""
+        if self.quad_normals is not None:
+            return np.asarray(self.quad_normals)
+        return np.tile(self.normal, (len(self.quads), 1))
 
     @property
     def boundary_nodes(self) -> np.ndarray:
@@ -96,6 +125,11 @@ class FaceMesh:
     def __repr__(self) -> str:
         # the dataclass default prints every array in full (14 KB for a small face)
         # + 0.0 prints -0.0 as 0
+        if self.surface != "plane":
+            return (
+                f"FaceMesh(face_id={self.face_id}, nodes={len(self.nodes)}, "
+                f"quads={len(self.quads)}, {self.surface} laid out as {self.flattening})"
+            )
         o, n = (", ".join(f"{float(c) + 0.0:.4g}" for c in v) for v in (self.origin, self.normal))
         return (
             f"FaceMesh(face_id={self.face_id}, nodes={len(self.nodes)}, quads={len(self.quads)}, "

@@ -157,7 +157,7 @@ def _face_normals(mesh):
     known = np.zeros(mesh.n_quads, dtype=bool)
     for fid, fm in mesh.faces.items():
         sel = mesh.face_ids == fid
-        normals[sel] = fm.normal
+        normals[sel] = fm.normals()
         known |= sel
     return normals if known.all() else None
 

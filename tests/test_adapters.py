@@ -227,11 +227,11 @@ def _is_spline(edge):
     return BRepAdaptor_Curve(edge).GetType() == GeomAbs_CurveType.GeomAbs_BSplineCurve
 
 
-# -- non-planar faces are skipped -----------------------------------------------------
+# -- curved=False: non-planar faces are skipped -----------------------------------------
 def test_round_hole_skips_the_cylinder():
     part = bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2)
-    with pytest.warns(UserWarning, match="planar faces only"):
-        m = ocp.mesh_shape(part, 0.2)
+    with pytest.warns(UserWarning, match="cadquad cannot mesh"):
+        m = ocp.mesh_shape(part, 0.2, curved=False)
     faces = ocp.face_ids(part)
     assert len(faces) == 7 and len(m.faces) == 6
     (cyl,) = m.skipped_faces
@@ -401,8 +401,8 @@ def _polygon_face(points, close=True):
 def test_bad_input_names_the_culprit(tmp_path):
     with pytest.raises(cadquad.CADError, match="no faces"):
         ocp.mesh_shape(bd.Compound([]), 0.2)
-    with pytest.raises(cadquad.CADError, match="no planar face"):
-        _mesh(bd.Sphere(1), 0.2)
+    with pytest.raises(cadquad.CADError, match="no face cadquad can mesh"):
+        _mesh(bd.Sphere(1), 0.2, curved=False)
     missing = tmp_path / "missing.step"
     with pytest.raises(cadquad.CADError, match="missing.step"):
         ocp.mesh_shape(missing, 0.2)

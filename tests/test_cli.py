@@ -466,7 +466,8 @@ def test_mesh_step_file(box_step, tmp_path, capsys):
     if not hasattr(ocp, "mesh_shape"):
         pytest.skip("cadquad.adapters.ocp.mesh_shape is not there yet")
     out = tmp_path / "box.inp"
-    assert main(["mesh", str(box_step), "--size", "1", "-o", str(out), "--report"]) == 0
+    argv = ["mesh", str(box_step), "--size", "1", "-o", str(out), "--report", "--planar-only"]
+    assert main(argv) == 0
     types, n_el, text = read_inp_counts(out)
     assert types == {"S4"}  # several faces in 3-D: shells
     assert {f"ELSET=FACE{k}" for k in range(1, 7)} <= {
@@ -511,8 +512,8 @@ def test_progress_bar_ticks_once_per_cad_face(box_step, tmp_path, monkeypatch, w
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     argv = ["mesh", str(box_step), "--size", "1", "-o", str(tmp_path / "b.vtu")]
     assert main(argv + (["--workers", str(workers)] if workers else [])) == 0
-    assert bars[0] is not None and bars[0].n == 6  # the six planar faces of the box
-    assert bars[0].total == 6
+    assert bars[0] is not None and bars[0].n == 7  # six planar faces and the bore
+    assert bars[0].total == 7
 
 
 def test_cad_progress_lines_and_estimate(box_step, tmp_path, capsys, monkeypatch):
@@ -521,10 +522,10 @@ def test_cad_progress_lines_and_estimate(box_step, tmp_path, capsys, monkeypatch
     assert main(["mesh", str(box_step), "--size", "1", "-o", str(tmp_path / "b.vtu")]) == 0
     err = capsys.readouterr().err
     assert err.splitlines()[0] == (
-        "cadquad: box.step: 6 faces (1 non-planar skipped), 10 x 6 x 4; about 242 quads at size 1"
+        "cadquad: box.step: 7 faces, 10 x 6 x 4; about 267 quads at size 1"
     )
     lines = progress_lines(err)
-    assert {(d, t) for d, t, _ in lines} >= {(k, 6) for k in range(7)}
+    assert {(d, t) for d, t, _ in lines} >= {(k, 7) for k in range(8)}
     assert {u for *_, u in lines} == {"faces"}
 
 

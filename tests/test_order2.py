@@ -123,8 +123,10 @@ def test_mid_side_nodes_on_the_input_polyline(plate, plate_mesh):
 def cad_mesh():
     """A 3 x 2 x 1 block with a round hole of radius 0.4, 8-node quads on its planar faces."""
     bd = pytest.importorskip("build123d")
-    with pytest.warns(UserWarning, match="planar faces only"):
-        return cadquad.mesh(bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2), size=0.2, order=2)
+    with pytest.warns(UserWarning, match="cannot mesh"):
+        return cadquad.mesh(
+            bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2), size=0.2, order=2, curved=False
+        )
 
 
 def test_cad_mid_side_nodes_on_the_true_circle(cad_mesh):
@@ -148,7 +150,7 @@ def test_cad_mid_side_nodes_on_the_true_circle(cad_mesh):
     assert r.order == 2 and 0 < r.jacobian_ratio_min <= r.jacobian_ratio_mean <= 1
 
 
-@pytest.mark.filterwarnings("ignore:cadquad meshes planar faces only")
+@pytest.mark.filterwarnings("ignore:skipped 1 face")
 def test_cad_mid_side_nodes_halve_the_arc_length_of_an_ellipse():
     bd = pytest.importorskip("build123d")
     a, b = 2.0, 1.0

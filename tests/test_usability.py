@@ -109,7 +109,7 @@ def test_compiled_with_numba_disabled_says_so(no_numba, monkeypatch):
 
 
 def _skipped_face_warning(record):
-    hits = [w for w in record if "planar faces only" in str(w.message)]
+    hits = [w for w in record if "cadquad cannot mesh" in str(w.message)]
     assert len(hits) == 1, [str(w.message) for w in record]
     return hits[0]
 
@@ -117,9 +117,9 @@ def _skipped_face_warning(record):
 def test_skipped_faces_warning_points_at_the_callers_line():
     cq = pytest.importorskip("cadquery")
     part = cq.Workplane().box(4, 3, 1).faces(">Z").workplane().hole(1)
-    with pytest.warns(UserWarning, match="planar faces only") as record:
+    with pytest.warns(UserWarning, match="cadquad cannot mesh") as record:
         line = sys._getframe().f_lineno + 1
-        mesh = cadquad.mesh(part, size=0.5)
+        mesh = cadquad.mesh(part, size=0.5, curved=False)
     w = _skipped_face_warning(record)
     assert (w.filename, w.lineno) == (__file__, line)
     assert len(mesh.skipped_faces) == 1
@@ -132,9 +132,9 @@ def test_plugin_warning_points_at_the_callers_line():
     cqa.register()
     try:
         wp = cq.Workplane().box(4, 3, 1).faces(">Z").workplane().hole(1)
-        with pytest.warns(UserWarning, match="planar faces only") as record:
+        with pytest.warns(UserWarning, match="cadquad cannot mesh") as record:
             line = sys._getframe().f_lineno + 1
-            mesh = wp.quadmesh(0.5)
+            mesh = wp.quadmesh(0.5, curved=False)
     finally:
         cqa.unregister()
     w = _skipped_face_warning(record)
@@ -147,9 +147,9 @@ def test_build123d_warning_points_at_the_callers_line():
     from cadquad.adapters import build123d as bda
 
     part = bd.Box(4, 3, 1) - bd.Cylinder(0.5, 2)
-    with pytest.warns(UserWarning, match="planar faces only") as record:
+    with pytest.warns(UserWarning, match="cadquad cannot mesh") as record:
         line = sys._getframe().f_lineno + 1
-        bda.mesh(part, size=0.5)
+        bda.mesh(part, size=0.5, curved=False)
     w = _skipped_face_warning(record)
     assert (w.filename, w.lineno) == (__file__, line)
 

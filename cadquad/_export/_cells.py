@@ -50,7 +50,7 @@ def quad_normals(mesh) -> np.ndarray:
     for fid, face in mesh.faces.items():
         sel = fids == fid
         if sel.any():
-            n[sel] = np.asarray(face.normal, dtype=np.float64)
+            n[sel] = face.normals()
     if not mesh.faces and len(q) and plane_z(mesh) is not None:
         # 2-D input without face frames: the plane is z = const, normal +z
         n[:] = (0.0, 0.0, 1.0)
