@@ -25,6 +25,7 @@ Conventions
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -34,7 +35,6 @@ import warnings
 from collections.abc import Iterable, Mapping
 from concurrent.futures import Executor, ProcessPoolExecutor
 from contextlib import contextmanager
-import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -614,8 +614,9 @@ def _revolved_map(face, surf, stype, degenerate: bool):
 
 
 def _arclength_map(face, surf, stype):
-    from cadquad._surface import ArcLength
     from OCP.gp import gp_Vec
+
+    from cadquad._surface import ArcLength
 
     u0, u1, v0, v1, _ = _uv_box(face, surf)
     u, v = np.linspace(u0, u1, _GRID), np.linspace(v0, v1, _GRID)
@@ -1208,9 +1209,7 @@ def _compacted(points, quads, boundary, faces, edge_nodes, vertex_nodes):
     used = np.zeros(len(points), dtype=bool)
     used[quads.ravel()] = True
     new = np.cumsum(used) - 1
-    faces = {
-        fid: dataclasses.replace(fm, nodes=new[fm.nodes]) for fid, fm in faces.items()
-    }
+    faces = {fid: dataclasses.replace(fm, nodes=new[fm.nodes]) for fid, fm in faces.items()}
     edge_nodes = {e: new[ids] for e, ids in edge_nodes.items() if used[ids].all()}
     vertex_nodes = {v: int(new[k]) for v, k in vertex_nodes.items() if used[k]}
     return points[used], new[quads], boundary[used], faces, edge_nodes, vertex_nodes
@@ -1311,7 +1310,9 @@ def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
     if "self-intersecting" in str(exc):
         if not _valid_cad_face(face.shape):
             return None  # the CAD face itself crosses itself: no size can help
-        spots = _crossings([uv for *_, uv in _orient_loops(face, _face_loops(model, face), points, model)])
+        spots = _crossings(
+            [uv for *_, uv in _orient_loops(face, _face_loops(model, face), points, model)]
+        )
         if len(spots):
             return to3d(spots)
     return points[ids]  # nothing more precise: the whole boundary of the face
@@ -2000,16 +2001,20 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
             if face.Orientation() == _REVERSED:
                 # stored triangles follow the surface normal; consumers flip reversed faces
                 tris = tris[:, [0, 2, 1]]
-            frame = _plane_frame(face)[0]
-            _check_on_face(fid, face, frame, points[fm.nodes], points)
-            has_uv = frame is not None and frame[5]
+            curved = fm.surface != "plane"
+            frame = None if curved else _plane_frame(face)[0]
+            _check_on_face(fid, face, frame, points[fm.nodes], points, curved)
+            has_uv = curved or (frame is not None and frame[5])
             tri = Poly_Triangulation(len(fm.nodes), len(tris), has_uv)
             for k, g in enumerate(fm.nodes, start=1):
                 p = gp_Pnt(*map(float, points[g]))
                 if trsf is not None:
                     p = p.Transformed(trsf)
                 tri.SetNode(k, p)
-            if has_uv:
+            if curved:  # a curved face's uv are the surface parameters
+                for k, (uu, vv) in enumerate(fm.uv.tolist()):
+                    tri.SetUVNode(k + 1, gp_Pnt2d(uu, vv))
+            elif has_uv:
                 # our v is minus the surface's v on reversed / left-handed frames
                 sign = -1.0 if frame[4] else 1.0
                 d = points[fm.nodes] - frame[0]
@@ -2023,7 +2028,11 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
             if not edges:
                 continue
             local = {int(g): k + 1 for k, g in enumerate(fm.nodes)}
+            # a seam's nodes are in the face twice (its two sides): OCCT would need
+            # a polygon per side, so a seam keeps the kernel's own
             done = set()
+            twice = np.unique(fm.nodes, return_counts=True)
+            seam_nodes = set(twice[0][twice[1] > 1].tolist())
             from OCP.TopExp import TopExp_Explorer
 
             exp = TopExp_Explorer(face, _EDGE)
@@ -2036,6 +2045,8 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
                 done.add(eid)
                 nodes = mesh.edge_nodes[eid]
                 if not all(int(g) in local for g in nodes):
+                    continue
+                if len(nodes) > 2 and int(nodes[1]) in seam_nodes:
                     continue
                 params = _edge_params(fm, eid, nodes, *BRep_Tool.Range_s(e))
                 arr_n = TColStd_Array1OfInteger(1, len(nodes))
@@ -2053,15 +2064,19 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
     return shape
 
 
-def _check_on_face(fid: int, face, frame, nodes: np.ndarray, points: np.ndarray) -> None:
+def _check_on_face(
+    fid: int, face, frame, nodes: np.ndarray, points: np.ndarray, curved: bool = False
+) -> None:
     """Raise if a face's mesh nodes are not on that face: the mesh came from another shape."""
     scale = float(np.ptp(points, axis=0).max()) if len(points) else 1.0
     tol = 1e-6 * scale + _tol(points)
     why = None
-    if frame is None:
+    if frame is None and not curved:
         why = "is not planar here"
     else:
-        off = float(np.abs((nodes - frame[0]) @ frame[3]).max()) if len(nodes) else 0.0
+        off = 0.0
+        if not curved and len(nodes):
+            off = float(np.abs((nodes - frame[0]) @ frame[3]).max())
         box = Bnd_Box()
         BRepBndLib.Add_s(face, box)
         lo, hi = _vec(box.CornerMin()), _vec(box.CornerMax())

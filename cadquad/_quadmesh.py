@@ -107,9 +107,7 @@ class FaceMesh:
         for name in ("origin", "x_axis", "y_axis", "normal"):
             object.__setattr__(self, name, _frozen(getattr(self, name), np.float64))
         if self.quad_normals is not None:
-            object.__setattr__(
-                self, "quad_normals", _frozen(self.quad_normals, np.float64, (0, 3))
-            )
+            object.__setattr__(self, "quad_normals", _frozen(self.quad_normals, np.float64, (0, 3)))
 
     def normals(self) -> np.ndarray:
         """(m, 3) unit normal each quad faces: the plane's, or the surface's at its centre."""

@@ -59,6 +59,7 @@ __all__ = ["SurfaceMap", "Unrolled", "Conformal", "ArcLength", "FlatSize", "cumu
 _SCALE_FLOOR = 1e-3
 # widest sector angle a polar layout keeps (beyond it the power map closes it)
 _WIDEST = 1.5 * math.pi
+_POWER_SAMPLES = 513  # table of a power-mapped cone's radius
 
 
 def cumulative(x: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -181,20 +182,28 @@ class Unrolled(_Revolution, _Polar):
             return
         self.layout = "sector"
         sin_a = abs(slope)
+        width = sin_a * self.u_span
+        if width > _WIDEST and len(self.v) < _POWER_SAMPLES:
+            # the power map's radius is not linear in v: tabulate it densely
+            v_new = np.linspace(self.v[0], self.v[-1], _POWER_SAMPLES)
+            self.rho, self.z, self.s = (
+                np.interp(v_new, self.v, a) for a in (self.rho, self.z, self.s)
+            )
+            self.v = v_new
         # distance from the apex along the generatrix
         apex = self.rho / sin_a
-        width = sin_a * self.u_span
         m = min(1.0, _WIDEST / width) if width > 0 else 1.0
         if m < 1.0:  # conformal power map: angles kept, the scale varies with the radius
             self.isometric = False
             self.layout = "sector (power map)"
-        ref = float(apex.max())
-        c = ref ** (1.0 - m)
+        # w = c z^m, c keeping the farthest radius: |dw| = c m |z|^(m - 1) |dz|
+        c = float(apex.max()) ** (1.0 - m)
         self.k = m * sin_a
         self.r = c * apex**m
-        with np.errstate(divide="ignore", invalid="ignore"):
-            sc = np.where(apex > 0, apex ** (1.0 - m) / (c * m), np.inf if m < 1 else 1.0)
-        self.sc = np.where(np.isfinite(sc), sc, 0.0) if m < 1 else np.ones_like(apex)
+        self.sc = np.ones_like(apex)
+        if m < 1.0:
+            with np.errstate(divide="ignore"):
+                self.sc = apex ** (1.0 - m) / (c * m)
 
     def flat(self, uv):
         uv = _rows(uv)
@@ -316,11 +325,15 @@ class ArcLength(SurfaceMap):
 
     def flat(self, uv):
         uv = _rows(uv)
-        return np.column_stack([np.interp(uv[:, 0], self.u, self.X), np.interp(uv[:, 1], self.v, self.Y)])
+        return np.column_stack(
+            [np.interp(uv[:, 0], self.u, self.X), np.interp(uv[:, 1], self.v, self.Y)]
+        )
 
     def uv(self, xy):
         xy = _rows(xy)
-        return np.column_stack([np.interp(xy[:, 0], self.X, self.u), np.interp(xy[:, 1], self.Y, self.v)])
+        return np.column_stack(
+            [np.interp(xy[:, 0], self.X, self.u), np.interp(xy[:, 1], self.Y, self.v)]
+        )
 
     def _bilinear(self, table, uv):
         fu = np.interp(uv[:, 0], self.u, np.arange(len(self.u)))

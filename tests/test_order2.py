@@ -124,9 +124,7 @@ def cad_mesh():
     """A 3 x 2 x 1 block with a round hole of radius 0.4, 8-node quads on its planar faces."""
     bd = pytest.importorskip("build123d")
     with pytest.warns(UserWarning, match="cannot mesh"):
-        return cadquad.mesh(
-            bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2), size=0.2, order=2, curved=False
-        )
+        return cadquad.mesh(bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2), size=0.2, order=2, curved=False)
 
 
 def test_cad_mid_side_nodes_on_the_true_circle(cad_mesh):
