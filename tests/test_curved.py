@@ -234,3 +234,27 @@ def test_attach_writes_curved_faces_too():
     attach(part, m)
     _, tris = part.val().tessellate(0.01)
     assert len(tris) == 2 * len(m.quads)
+
+
+def _bd_solids():
+    bd = pytest.importorskip("build123d")
+    box = bd.Box(3, 2, 1) - bd.Cylinder(0.4, 2)
+    return {
+        "bd cylinder": (bd.Cylinder(0.8, 2), 0.2),
+        "bd cone": (bd.Cone(1.0, 0.3, 1.5), 0.2),
+        "bd torus": (bd.Torus(2, 0.5), 0.2),
+        "bd drilled, filleted box": (bd.fillet(box.edges().filter_by(bd.Axis.Z), 0.2), 0.12),
+    }
+
+
+@pytest.mark.parametrize("name", ["bd cylinder", "bd cone", "bd torus", "bd drilled, filleted box"])
+def test_build123d_solids_give_closed_shells(name):
+    """The same through build123d (OCP 7.9 with build123d 0.12, OCP 8 with 0.13)."""
+    shape, h = _bd_solids()[name]
+    m = cadquad.mesh(shape, size=h)
+    assert not m.skipped_faces and not m.failed_faces
+    free, twice, vol = _shell(m)
+    assert free == 0 and twice == 0
+    cad = _cad_volume(shape)
+    assert vol > 0 and abs(vol - cad) < 0.04 * cad
+    assert cadquad.quality(m).sj_min > 0.4
