@@ -979,6 +979,24 @@ class _EdgeMidpoints:
             return _points_at(curve, u)
 
 
+class _SurfaceMidpoints:
+    """``QuadMesh.surface_midpoints`` of CAD input: points on curved faces (second order).
+
+    The mean of the nodes in the face's flattening (where lengths are the
+    part's, up to its scale), back to ``(u, v)`` and onto the surface.
+    """
+
+    def __init__(self, faces):
+        self.faces = faces  # face id -> (TopoDS_Face, SurfaceMap)
+
+    def __call__(self, fid, uv) -> np.ndarray:
+        shape, smap = self.faces[int(fid)]
+        uv = np.asarray(uv, dtype=np.float64)
+        flat = smap.flat(uv.reshape(-1, 2)).reshape(uv.shape).mean(axis=1)
+        with _kernel_guard("placing mid-side nodes", f"face {fid}"):
+            return _surface_points(shape, smap.uv(flat))
+
+
 def _minimums(model: _Model, faces: dict[int, _Face], eids) -> dict[int, int]:
     """Smallest segment count per edge: 3 on a closed edge, and >= 3 per loop."""
     mins = {e: (3 if model.edges[e].closed else 1) for e in eids}
@@ -1923,6 +1941,13 @@ def mesh_shape(
         vertex_nodes=vertex_nodes,
         skipped_faces=dict(model.skipped),
         failed_faces=failed,
+        surface_midpoints=_SurfaceMidpoints(
+            {
+                f: (model.faces[f].shape, model.faces[f].smap)
+                for f in faces_out
+                if model.faces[f].smap
+            }
+        ),
         curve_midpoints=_EdgeMidpoints(
             {e: (model.edges[e].shape, model.edges[e].params) for e in edge_nodes}
         ),

@@ -260,6 +260,8 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
         inter[1::2] = N + j
         edge_nodes[eid] = inter
     mid_of = (N + inv).reshape(M, 4)
+    if mesh.surface_midpoints is not None:
+        _on_surfaces(mesh, mid_of - N, on_edge, mid_xyz, curved)
 
     normals = quad_normals(mesh)
     offset = np.where(curved[:, None], mid_xyz - chord, 0.0)
@@ -301,7 +303,19 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
     if not serendipity:
         X = np.concatenate([P[Q], pos[mid_of - N]], axis=1)
         centre = N + len(keys) + np.arange(M)
-        points.append(_coons_centres(X))
+        centres = _coons_centres(X)
+        if mesh.surface_midpoints is not None:
+            # a curved face's centre nodes on its surface, where its quads' mid-side
+            # nodes kept their place (a quad straightened for validity keeps its Coons centre)
+            fids = np.asarray(mesh.face_ids)
+            for fid, fm in mesh.faces.items():
+                if fm.surface == "plane":
+                    continue
+                sel = np.flatnonzero(fids == fid)
+                keep = (frac[mid_of[sel] - N] == 1.0).all(1)
+                uv = np.asarray(fm.uv)[np.asarray(fm.quads)]
+                centres[sel[keep]] = mesh.surface_midpoints(fid, uv[keep])
+        points.append(centres)
     h = np.asarray(mesh.node_sizes, dtype=float)
     sizes = [h, 0.5 * (h[a] + h[b])]
     bnd = np.asarray(mesh.boundary, dtype=bool)
@@ -319,6 +333,30 @@ def elevate(mesh, *, serendipity: bool = True, min_jacobian_ratio: float = MIN_J
         centre_nodes=centre,
         moved_mid_nodes=moved,
     )
+
+
+def _on_surfaces(mesh, edge_of, on_edge, mid_xyz, curved):
+    """Mid-side nodes of curved faces' inner edges on the surface (in place).
+
+    ``edge_of`` (M, 4): each quad side's edge index. A side on a CAD edge
+    keeps its curve point; the others get the surface point midway between
+    their two nodes, from the face's own ``(u, v)`` of them (a seam node has
+    one per side, so each quad reads the pair on its side).
+    """
+    fids = np.asarray(mesh.face_ids)
+    for fid, fm in mesh.faces.items():
+        if fm.surface == "plane":
+            continue
+        sel = np.flatnonzero(fids == fid)
+        L = np.asarray(fm.quads)
+        uv = np.asarray(fm.uv)
+        pairs = np.stack([uv[L], uv[np.roll(L, -1, axis=1)]], axis=2)  # (m, 4, 2, 2)
+        j = edge_of[sel].ravel()
+        inner = ~on_edge[j]
+        j, pairs = j[inner], pairs.reshape(-1, 2, 2)[inner]
+        j, first = np.unique(j, return_index=True)
+        mid_xyz[j] = mesh.surface_midpoints(fid, pairs[first])
+        curved[j] = True
 
 
 def linear(mesh):

@@ -168,6 +168,11 @@ class QuadMesh:
         corner, ... (``2 n + 1`` nodes for ``n`` segments).
     centre_nodes : (M,) int64 or None
         9-node quads: the centre node of each quad.
+    surface_midpoints : callable or None
+        ``surface_midpoints(face_id, uv) -> (K, 3)``: the point on a curved
+        face's surface midway (in its flattening) between the nodes whose
+        surface parameters are ``uv`` (K, n, 2); second order puts the
+        mid-side (and centre) nodes of curved faces there.
     curve_midpoints : callable or None
         ``curve_midpoints(edge_id, k) -> (len(k), 3)``: the points of the
         true curve of ``edge_id`` midway by arc length between its corner
@@ -193,6 +198,7 @@ class QuadMesh:
     centre_nodes: np.ndarray | None = None
     curve_midpoints: Callable | None = field(default=None, compare=False, repr=False)
     moved_mid_nodes: int = 0
+    surface_midpoints: Callable | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self):
         pts = np.asarray(self.points, dtype=np.float64)

@@ -258,3 +258,16 @@ def test_build123d_solids_give_closed_shells(name):
     cad = _cad_volume(shape)
     assert vol > 0 and abs(vol - cad) < 0.04 * cad
     assert cadquad.quality(m).sj_min > 0.4
+
+
+@pytest.mark.parametrize("serendipity", [True, False])
+def test_second_order_nodes_of_curved_faces_lie_on_the_surface(serendipity):
+    cq = pytest.importorskip("cadquery")
+    m = cadquad.mesh(cq.Workplane().cylinder(2, 0.6), size=0.2, order=2, serendipity=serendipity)
+    (fid,) = [f for f, fm in m.faces.items() if fm.surface == "cylinder"]
+    E = np.asarray(m.elements)[np.asarray(m.face_ids) == fid]
+    assert E.shape[1] == (8 if serendipity else 9)
+    P = np.asarray(m.points)[np.unique(E)]
+    assert np.abs(np.hypot(P[:, 0], P[:, 1]) - 0.6).max() < 1e-12  # mid-side and centre too
+    q = cadquad.quality(m)
+    assert m.moved_mid_nodes == 0 and q.jacobian_ratio_min > 0.2
