@@ -667,9 +667,11 @@ def _surface_map(face):
 def _surface_points(face, uv) -> np.ndarray:
     """Model-space points of a face's surface at parameters ``uv`` (K, 2)."""
     surf = BRepAdaptor_Surface(face, False)
-    return np.array([_vec(surf.Value(float(a), float(b))) for a, b in np.asarray(uv)]).reshape(
-        -1, 3
-    )
+    out = np.zeros((len(uv), 3))
+    for k, (a, b) in enumerate(np.asarray(uv, dtype=np.float64).tolist()):
+        p = surf.Value(a, b)
+        out[k] = p.X(), p.Y(), p.Z()
+    return out
 
 
 def _surface_normals(face, uv) -> np.ndarray:
@@ -678,10 +680,12 @@ def _surface_normals(face, uv) -> np.ndarray:
 
     surf = BRepAdaptor_Surface(face, False)
     p, a, b = gp_Pnt(), gp_Vec(), gp_Vec()
-    out = np.zeros((len(uv), 3))
+    du, dv = np.zeros((len(uv), 3)), np.zeros((len(uv), 3))
     for k, (x, y) in enumerate(np.asarray(uv).tolist()):
         surf.D1(x, y, p, a, b)
-        out[k] = np.cross(_vec(a), _vec(b))
+        du[k] = a.X(), a.Y(), a.Z()
+        dv[k] = b.X(), b.Y(), b.Z()
+    out = np.cross(du, dv)
     out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
     return -out if face.Orientation() == _REVERSED else out
 

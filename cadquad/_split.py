@@ -294,6 +294,19 @@ def _parity_n_scalar(nstar: float, parity: int, nmin: int) -> int:
 
 #: splits in a row that leave a part as large as its loop before only shrinking ones count
 _STALL = 8
+# past _STALL only shrinking splits are taken, so a lineage that still does not
+# shrink is ring closures inside ring closures: a subdomain no line can split,
+# which would otherwise shrink toward a point forever
+_RINGS = 2 * _STALL
+
+
+def _check_stall(nodes, lp, stall: int) -> None:
+    if stall > _RINGS:
+        raise MeshingError(
+            f"a subdomain of {len(lp)} nodes found no acceptable splitting line through "
+            f"{stall - _STALL} ring closures",
+            where=nodes.xy[lp].copy(),
+        )
 
 
 class _Splitter:
@@ -609,6 +622,7 @@ class _Splitter:
             if N == 6:
                 parts = self._close_six(lp)
             elif N >= 8 and N % 2 == 0:
+                _check_stall(self.nodes, lp, stall)
                 parts = self._split(lp, stall >= _STALL)
             else:
                 raise MeshingError(f"internal: a subdomain with {N} nodes (odd or < 4)")
@@ -648,6 +662,7 @@ class _Splitter:
             lp, stall = stack.pop()
             processed += 1
             N = len(lp)
+            _check_stall(nodes, lp, stall)
             parts = self._close_six(lp) if N == 6 else self._split(lp, stall >= _STALL)
             stack.extend((p, stall + 1 if len(p) >= N else 0) for p in parts)
         nodes.quads.extend(quads[:nq])

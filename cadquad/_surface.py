@@ -30,7 +30,9 @@ Three layouts, by what the surface allows:
   ``r = l0 exp(k (t - t0))``, angle ``k u`` (the conformal exponential
   map), which puts the pole at the origin as one node (no zero-length
   edge), with ``k`` below 1 when the face turns all the way round, so
-  that its seam does not close on itself.
+  that its seam does not close on itself. A face on the axis at both ends (a
+  whole sphere) is laid out as a conformal lens with the poles at its two
+  corners (:meth:`Conformal._lens`).
 - **Arc length** (B-spline, Bezier, extrusion, offset, any other): the
   separable map ``x = X(u), y = Y(v)``, with ``X`` the arc length along
   ``u`` averaged over ``v`` (and ``Y`` likewise). It is isometric where the
@@ -238,14 +240,15 @@ class Conformal(_Revolution, _Polar):
         top = float(rho.max())
         at_pole = rho <= pole_tol * top
         self.poles = int(at_pole[0]) + int(at_pole[-1])
-        if self.poles == 2:
-            raise ValueError("the face reaches the axis at both ends of its meridian")
         self.l0 = float(np.mean(rho))
         mid = 0.5 * (rho[1:] + rho[:-1])
         dt = ds / np.maximum(mid, 1e-300)
         self.t = np.concatenate([[0.0], np.cumsum(dt)])
         if not self.poles:
             self.layout = "strip"
+            return
+        if self.poles == 2:
+            self._lens()
             return
         self.layout = "polar"
         width = max(self.u_span, 1e-9)
@@ -262,12 +265,49 @@ class Conformal(_Revolution, _Polar):
         sc[pole] = sc[nxt]
         self.sc = sc
 
+    def _lens(self):
+        """Both ends on the axis (a whole sphere): the conformal lens layout.
+
+        ``zeta = c (t + i u')`` (``c = pi / u_span``) fills the strip
+        ``|Im zeta| < pi / 2``; ``s = exp(m zeta)`` opens it to the sector
+        ``|arg s| < m pi / 2`` and ``z = (s - 1) / (s + 1)`` closes that to a
+        lens with its corners, the two poles, at ``z = -1, +1`` and interior
+        angle ``m pi`` there (the surface has ``u_span``; ``m`` is at most 1.5
+        so that the seam's two sides stay apart). Tabulated as
+        ``p(v) = tanh(m c t / 2)``, which is -1 and +1 exactly at the poles:
+        ``z = ((1 + p) e^(i phi) - (1 - p)) / ((1 + p) e^(i phi) + (1 - p))``
+        with ``phi = m c u'``. The scale is ``2 rho / (c l0 m |1 - z^2|)``.
+        """
+        self.layout = "lens"
+        self.c = math.pi / max(self.u_span, 1e-9)
+        self.m = min(self.u_span, _WIDEST) / math.pi
+        t = self.t - self.t[int(np.argmax(self.rho))]
+        p = np.tanh(0.5 * self.m * self.c * t)
+        p[0], p[-1] = -1.0, 1.0
+        self.p = p
+
+    def _lens_z(self, uv):
+        p = np.interp(uv[:, 1], self.v, self.p)
+        e = np.exp(1j * self.m * self.c * (uv[:, 0] - self.u_mid))
+        return ((1 + p) * e - (1 - p)) / ((1 + p) * e + (1 - p))
+
+    def _lens_uv(self, xy):
+        z = (xy[:, 0] + 1j * xy[:, 1]) / self.l0
+        a, b = np.abs(1 + z), np.abs(1 - z)
+        p = (a - b) / np.maximum(a + b, 1e-300)
+        phi = np.angle(1 + z) - np.angle(1 - z)
+        phi = (phi + math.pi) % (2 * math.pi) - math.pi
+        return np.column_stack([self.u_mid + phi / (self.m * self.c), np.interp(p, self.p, self.v)])
+
     def flat(self, uv):
         uv = _rows(uv)
         if self.layout == "strip":
             return self.l0 * np.column_stack(
                 [uv[:, 0] - self.u_mid, np.interp(uv[:, 1], self.v, self.t)]
             )
+        if self.layout == "lens":
+            z = self.l0 * self._lens_z(uv)
+            return np.column_stack([z.real, z.imag])
         return self._polar_flat(uv)
 
     def uv(self, xy):
@@ -276,13 +316,23 @@ class Conformal(_Revolution, _Polar):
             return np.column_stack(
                 [self.u_mid + xy[:, 0] / self.l0, np.interp(xy[:, 1] / self.l0, self.t, self.v)]
             )
+        if self.layout == "lens":
+            return self._lens_uv(xy)
         return self._polar_uv(xy)
 
     def scale(self, xy):
+        xy = _rows(xy)
         uv = self.uv(xy)
+        floor = _SCALE_FLOOR * self.rho.max() / self.l0
         if self.layout == "strip":
             rho = np.interp(uv[:, 1], self.v, self.rho)
-            return np.maximum(rho, _SCALE_FLOOR * self.rho.max()) / self.l0
+            return np.maximum(rho / self.l0, floor)
+        if self.layout == "lens":
+            z = (xy[:, 0] + 1j * xy[:, 1]) / self.l0
+            rho = np.interp(uv[:, 1], self.v, self.rho)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sc = 2 * rho / (self.c * self.l0 * self.m * np.abs(1 - z * z))
+            return np.maximum(np.nan_to_num(sc, nan=floor, posinf=floor), floor)
         return self._scale_at_v(uv[:, 1])
 
 

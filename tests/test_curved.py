@@ -77,9 +77,16 @@ def test_torus_and_sphere_cap_are_conformal_with_the_scale_they_report():
         # a conformal map: the metric is the scale squared times the identity
         # (up to the tables' resolution)
         assert np.abs(G / s[:, None, None] ** 2 - np.eye(2)).max() < 5e-3
-    with pytest.raises(ValueError, match="both ends"):
-        vv = np.linspace(-np.pi / 2, np.pi / 2, 257)
-        Conformal("sphere", FRAME, vv, np.cos(vv), np.sin(vv), (0, 2 * np.pi))
+    vv = np.linspace(-np.pi / 2, np.pi / 2, 4097)  # a whole sphere: both poles
+    ball = Conformal("sphere", FRAME, vv, np.cos(vv), np.sin(vv), (0, 2 * np.pi))
+    assert ball.layout == "lens"
+    poles = ball.flat(np.array([[0.3, -np.pi / 2], [2.0, -np.pi / 2], [1.0, np.pi / 2]]))
+    assert np.allclose(poles, [[-ball.l0, 0], [-ball.l0, 0], [ball.l0, 0]], atol=1e-12)
+    xy, uv = _flat_points(ball)
+    assert np.allclose(ball.uv(xy), uv, atol=1e-9)
+    G = _metric(ball, xy)
+    s = ball.scale(xy)
+    assert np.abs(G / s[:, None, None] ** 2 - np.eye(2)).max() < 5e-3
 
 
 def test_arc_length_flattening_of_an_extrusion_is_isometric():
@@ -216,13 +223,18 @@ def test_cone_apex_is_one_node_without_a_zero_length_edge():
     assert 2 <= (Q == apex[0]).any(axis=1).sum() <= 4
 
 
-def test_a_whole_sphere_is_listed_as_skipped_with_its_reason():
+def test_a_whole_sphere_is_one_closed_shell_with_a_node_at_each_pole():
     cq = pytest.importorskip("cadquery")
-    part = cq.Workplane().box(3, 3, 3).union(cq.Workplane().sphere(0.5).translate((0, 0, 3)))
-    with pytest.warns(UserWarning, match="cannot mesh"):
-        m = cadquad.mesh(part, size=0.3)
-    assert any("both ends" in r for r in m.skipped_faces.values())
-    assert len(m.faces) == 6
+    ball = cq.Workplane().sphere(1)
+    m = cadquad.mesh(ball, size=0.15)
+    (fm,) = m.faces.values()
+    assert fm.surface == "sphere" and fm.flattening == "lens"
+    free, twice, vol = _shell(m)
+    assert free == 0 and twice == 0 and abs(vol - 4 / 3 * np.pi) < 0.03 * 4 / 3 * np.pi
+    P = np.asarray(m.points)
+    for z in (-1.0, 1.0):
+        assert (np.linalg.norm(P - [0, 0, z], axis=1) < 1e-9).sum() == 1
+    assert cadquad.quality(m).sj_min > 0.4
 
 
 def test_attach_writes_curved_faces_too():
