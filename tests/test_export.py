@@ -417,6 +417,50 @@ def test_inp_set_lines_hold_at_most_16_ids(tmp_path):
     assert [len(line.split(",")) for line in block] == [16, 16, 9]
 
 
+def shell_sections(path) -> list[tuple[str, str, float]]:
+    """(ELSET, MATERIAL, thickness) of every *SHELL SECTION card."""
+    lines = path.read_text().splitlines()
+    out = []
+    for k, line in enumerate(lines):
+        if line.upper().startswith("*SHELL SECTION"):
+            opts = dict(p.strip().split("=") for p in line.split(",")[1:])
+            out.append((opts["ELSET"], opts["MATERIAL"], float(lines[k + 1])))
+    return out
+
+
+def test_inp_shell_thickness_one_section_or_one_per_face(tmp_path):
+    m = fold()
+    m.write(tmp_path / "a.inp", element_type="S4R", shell_thickness=0.02, material="STEEL")
+    assert shell_sections(tmp_path / "a.inp") == [("EALL", "STEEL", 0.02)]
+    m.write(tmp_path / "b.inp", shell_thickness={2: 0.5, 1: 1e-7}, material="AL")
+    assert shell_sections(tmp_path / "b.inp") == [("FACE1", "AL", 1e-7), ("FACE2", "AL", 0.5)]
+    # the sections come after the sets they name, and the mesh is unchanged
+    text = (tmp_path / "b.inp").read_text()
+    assert text.index("*SHELL SECTION") > text.index("ELSET=FACE2")
+    assert read_inp(tmp_path / "b.inp")[1] == read_inp(tmp_path / "a.inp")[1]
+    m.write(tmp_path / "c.inp")
+    assert shell_sections(tmp_path / "c.inp") == []
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        (dict(shell_thickness=0.1), "material="),
+        (dict(shell_thickness=0.1, material="A,B"), "material="),
+        (dict(material="STEEL"), "give both"),
+        (dict(shell_thickness={1: 0.1}, material="S"), r"face\(s\) \[2\]"),
+        (dict(shell_thickness=-0.1, material="S"), "positive"),
+        (dict(shell_thickness={1: 0.1, 2: math.nan}, material="S"), "FACE2 must be a positive"),
+        (dict(element_type="CPS4", shell_thickness=0.1, material="S"), "shell element type"),
+    ],
+)
+def test_inp_shell_thickness_refuses_bad_options(tmp_path, options, match):
+    mesh = grid() if options.get("element_type") == "CPS4" else fold()
+    with pytest.raises(ExportError, match=match):
+        mesh.write(tmp_path / "m.inp", **options)
+    assert list(tmp_path.iterdir()) == []
+
+
 NASTY = [
     -3.74301426749083e-06,  # the 21-character repr from the issue
     -1.2345678901234567e-300,

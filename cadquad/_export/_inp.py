@@ -8,6 +8,7 @@ file is a mesh to ``*INCLUDE`` from an analysis deck::
     *ELSET, ELSET=EALL, GENERATE     every element
     *NSET, NSET=EDGE7                nodes along CAD edge 7 (curve order)
     *NSET, NSET=VERTEX2              the node at vertex 2
+    *SHELL SECTION, ELSET=FACE3, ... with shell_thickness=: shell types only
 
 CalculiX reads at most 20 characters per number field and silently cuts
 longer ones, so every coordinate is written in at most 20 characters
@@ -18,7 +19,7 @@ shortest repr when it fits, never fewer than 13 digits).
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -117,6 +118,42 @@ def _unique_in_order(a: np.ndarray) -> np.ndarray:
     return a[np.sort(first)]
 
 
+def _shell_sections(etype, labels, thickness, material) -> list[str]:
+    """``*SHELL SECTION`` cards for ``thickness`` (a number, or per face id)."""
+    if thickness is None:
+        if material is not None:
+            raise ExportError("material= names the material of shell_thickness=; give both")
+        return []
+    if not etype.startswith("S"):
+        raise ExportError(
+            f"shell_thickness needs a shell element type (S4, S4R, S8, S8R), not {etype}"
+        )
+    if not material or not str(material).strip() or "," in str(material):
+        raise ExportError(
+            "shell_thickness needs material=<the NAME of a *MATERIAL in your deck>, "
+            f"got {material!r}"
+        )
+    if isinstance(thickness, Mapping):
+        faces = [int(k) for k in np.unique(labels)]
+        given = {face_label(int(k)): v for k, v in thickness.items()}
+        missing = [k for k in faces if k not in given]
+        if missing:
+            raise ExportError(
+                f"shell_thickness has no thickness for face(s) {missing}; "
+                f"the mesh has faces {faces}, the mapping names {sorted(given)}"
+            )
+        cards = [(f"FACE{k}", given[k]) for k in faces]
+    else:
+        cards = [("EALL", thickness)]
+    out = []
+    for elset, t in cards:
+        t = float(t)
+        if not (math.isfinite(t) and t > 0):
+            raise ExportError(f"shell thickness of {elset} must be a positive number, got {t!r}")
+        out += [f"*SHELL SECTION, ELSET={elset}, MATERIAL={material}", format_float(t)]
+    return out
+
+
 def default_element_type(mesh) -> str:
     """CPS4 (CPS8) for a single face in a plane z = const, S4 (S8R) otherwise."""
     single = len(np.unique(np.asarray(mesh.face_ids))) <= 1
@@ -132,6 +169,8 @@ def write_inp(
     *,
     element_type: str | None = None,
     heading: str | None = None,
+    shell_thickness: float | Mapping[int, float] | None = None,
+    material: str | None = None,
 ) -> None:
     """Write ``mesh`` as an Abaqus / CalculiX ``.inp`` mesh file.
 
@@ -151,6 +190,14 @@ def write_inp(
         refused.
     heading : str, optional
         A comment line (``** ...``) at the top.
+    shell_thickness : float or mapping of face id to float, optional
+        Shell types (S4, S4R, S8, S8R) only: also write ``*SHELL SECTION``
+        cards, one for ``EALL`` with a number, or one per ``FACE<k>`` with a
+        mapping ``{face_id: thickness}`` that names every face of the mesh.
+        The section lies on the mid-surface (no offset).
+    material : str, optional
+        The name of the ``*MATERIAL`` the sections use (define it in your
+        deck); required with ``shell_thickness``.
 
     Notes
     -----
@@ -159,6 +206,12 @@ def write_inp(
     entry of ``mesh.edge_nodes`` and ``VERTEX<k>`` per entry of
     ``mesh.vertex_nodes``. Ids are 1-based: node ``k`` of the mesh is
     node ``k + 1``, quad ``k`` is element ``k + 1``.
+
+    A shell element's normal is the quad's (its nodes run counter-clockwise
+    about it). In CalculiX (checked with 2.20) a positive shell pressure,
+    ``*DLOAD`` ``EALL, P, p``, pushes along that normal: for the outward
+    quads of a closed shell (:func:`cadquad.check_shell` tells) an internal
+    pressure ``p`` is ``EALL, P, p``.
     """
     etype = default_element_type(mesh) if element_type is None else str(element_type).upper()
     if etype not in ELEMENT_TYPES:
@@ -225,6 +278,8 @@ def write_inp(
     for vid in sorted(mesh.vertex_nodes):
         lines.append(f"*NSET, NSET=VERTEX{vid}")
         lines.append(str(int(mesh.vertex_nodes[vid]) + 1))
+
+    lines.extend(_shell_sections(etype, labels, shell_thickness, material))
 
     with open(path, "w", encoding="ascii", newline="\n") as fh:
         fh.write("\n".join(lines))
