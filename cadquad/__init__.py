@@ -20,6 +20,7 @@ from ._errors import (
 )
 from ._quadmesh import FaceMesh, QuadMesh
 from ._quality import quality
+from ._shell import ShellReport, check_shell
 from ._sizes import BackgroundMesh, BoundarySizes
 
 __version__ = "0.1.0"
@@ -45,6 +46,8 @@ def plot(mesh: QuadMesh, **options):
 __all__ = [
     "mesh",
     "quality",
+    "check_shell",
+    "ShellReport",
     "write",
     "plot",
     "QuadMesh",

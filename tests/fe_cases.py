@@ -26,7 +26,7 @@ import shutil
 import subprocess
 
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import Point, Polygon
 
 import cadquad
 from cadquad._export._cells import planar_elements_ccw
@@ -212,3 +212,119 @@ def cantilever_tip(mesh, workdir, etype: str = "CPS8R", P: float = 1.0) -> float
     run_ccx(workdir, "\n".join(deck) + "\n", "beam")
     U = read_frd(workdir / "beam.frd", "DISP")
     return float(np.mean([U[n + 1][1] for n in free]))
+
+
+# -- the closed cylinder under internal pressure --------------------------------------
+
+CYL_R, CYL_L, CYL_T, CYL_P = 1.0, 4.0, 0.01, 1.0  # R / t = 100
+CYL_CAP_T = 5 * CYL_T  # stiffer flat end caps; their bending decays within ~sqrt(R t) = 0.1
+
+
+def closed_cylinder_mesh(h: float = 0.1, R: float = CYL_R, L: float = CYL_L) -> cadquad.QuadMesh:
+    """A closed cylinder of radius R, axis z from 0 to L, as an outward all-quad shell.
+
+    The caps are ``cadquad.mesh`` of a disk polygon (at z = 0 reversed, so
+    that it faces -z); the side is a structured grid whose end rings are the
+    caps' boundary nodes, so the three faces share nodes. Face ids: 1 the
+    side, 2 the cap at z = 0, 3 the cap at z = L. This is the mesh source of
+    :func:`cylinder_stresses`; any outward closed quad shell of the same
+    cylinder (``cadquad.mesh`` of a CAD solid) can stand in for it.
+    """
+    n = 4 * int(np.ceil(2 * np.pi * R / h / 4))  # ring nodes, a multiple of 4
+    disk = cadquad.mesh(
+        # size just under the polygon's side: the polygon's vertices become the ring
+        Point(0, 0).buffer(R, quad_segs=n // 4),
+        size=0.999 * 2 * R * np.sin(np.pi / n),
+    )
+    xy = disk.points[:, :2]
+    ring = np.flatnonzero(disk.boundary)
+    ring = ring[np.argsort(np.arctan2(xy[ring, 1], xy[ring, 0]))]  # counter-clockwise
+    m, nc = len(ring), len(xy)
+    nz = 2 * max(1, int(round(L / h / 2)))
+    z = np.linspace(0.0, L, nz + 1)
+    # nodes: bottom cap, top cap, then the side's inner rings 1 .. nz - 1
+    points = np.vstack(
+        [
+            np.column_stack([xy, np.zeros(nc)]),
+            np.column_stack([xy, np.full(nc, L)]),
+            *[np.column_stack([xy[ring], np.full(m, zk)]) for zk in z[1:-1]],
+        ]
+    )
+    rings = [ring] + [2 * nc + m * (k - 1) + np.arange(m) for k in range(1, nz)] + [nc + ring]
+    j = np.arange(m)
+    side = np.vstack(
+        [
+            np.column_stack([a[j], a[(j + 1) % m], b[(j + 1) % m], b[j]])
+            for a, b in zip(rings, rings[1:])
+        ]
+    )  # (theta, z) counter-clockwise: the normal is radial, outward
+    quads = np.vstack([side, disk.quads[:, ::-1], disk.quads + nc])
+    fids = np.repeat([1, 2, 3], [len(side), disk.n_quads, disk.n_quads])
+    return cadquad.QuadMesh(points, quads, fids)
+
+
+def cylinder_stresses(mesh, workdir, etype: str = "S4"):
+    """Solve the closed cylinder under internal pressure CYL_P with CalculiX.
+
+    Supports: statically determinate (3-2-1), so the self-equilibrated
+    pressure leaves no reaction: the node nearest the centre of the cap at
+    z = 0 fixed in x, y, z; the one at the centre of the cap at z = L in x, y
+    (no tilt); the top cap's node farthest along +x in y (no spin about z).
+
+    Returns the hoop and axial stress and the radial displacement at the
+    side's nodes in the middle half of the length (away from the caps). The
+    stresses are CalculiX's nodal ones in the .frd (``*EL FILE`` with
+    ``*NODE FILE, OUTPUT=2D``: the shell's mid-surface, global x-y-z), turned
+    into the cylinder's frame at each node: hoop = t . S t with t the
+    tangent (-y, x, 0) / r, axial = S_zz. (The .dat's ``*EL PRINT`` stresses
+    of S4 elements are in a local element frame, with z along the normal;
+    they are not used.)
+    """
+    P = mesh.points
+    fids = np.asarray(mesh.face_ids)
+    labels = {int(k) for k in np.unique(fids)}
+    side_id = int(np.bincount(fids).argmax())  # the side has the most quads
+    thickness = {k: (CYL_T if k == side_id else CYL_CAP_T) for k in labels}
+    cadquad.write(
+        mesh,
+        workdir / "cyl_mesh.inp",
+        element_type=etype,
+        shell_thickness=thickness,
+        material="STEEL",
+    )
+    scale = max(CYL_R, CYL_L)
+    r = np.hypot(P[:, 0], P[:, 1])
+    top = np.flatnonzero(np.abs(P[:, 2] - CYL_L) < 1e-9 * scale)
+    a = int(np.argmin(np.hypot(r, P[:, 2])))
+    b = int(top[np.argmin(r[top])])
+    c = int(top[np.argmax(P[top, 0])])
+    side = np.unique(mesh.quads[fids == side_id])
+    mid = side[np.abs(P[side, 2] - 0.5 * CYL_L) < 0.25 * CYL_L]
+    assert len(mid), "no side nodes in the middle half"
+    deck = [
+        "** closed cylinder under internal pressure",
+        "*INCLUDE, INPUT=cyl_mesh.inp",
+        *MATERIAL,
+        "*BOUNDARY",
+        f"{a + 1}, 1, 3",
+        f"{b + 1}, 1, 2",
+        f"{c + 1}, 2, 2",
+        "*STEP",
+        "*STATIC",
+        "*DLOAD",
+        f"EALL, P, {CYL_P}",  # positive P pushes along the (outward) normal: internal pressure
+        "*NODE FILE, OUTPUT=2D",
+        "U",
+        "*EL FILE",
+        "S",
+        "*END STEP",
+    ]
+    run_ccx(workdir, "\n".join(deck) + "\n", "cyl")
+    U = read_frd(workdir / "cyl.frd", "DISP")
+    stress = read_frd(workdir / "cyl.frd", "STRESS")
+    S = np.array([stress[n + 1] for n in mid])
+    x, y = P[mid, 0], P[mid, 1]
+    tx, ty = -y / r[mid], x / r[mid]
+    hoop = tx * tx * S[:, 0] + 2 * tx * ty * S[:, 3] + ty * ty * S[:, 1]
+    ur = np.array([U[n + 1][:2] @ P[n, :2] / r[n] for n in mid])
+    return {"z": P[mid, 2], "hoop": hoop, "axial": S[:, 2], "ur": ur, "n_quads": mesh.n_quads}
