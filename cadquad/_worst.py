@@ -56,6 +56,24 @@ _SWAP_QUADS = 4
 _COOLING = (0.2, 0.08, 0.03, 0.01)
 _SCHEDULES = ((False, _COOLING), (True, _COOLING))
 _QUICK = ((False, (0.03,)),)
+#: work cap of a face, in node moves tried (one pattern-search step of one node is one):
+#: ``_WORK_BASE + _WORK_PER_QUAD * quads``. Measured on the catalogue, the examples,
+#: issue 16's cases and the 13 real parts (2026-12-15): the faces the pass brings to
+#: their bound used at most 1,400 (the fine plate with a hole, 9,746 quads: 6,277); the
+#: faces it cannot mend used up to 20,000 (as_ANC101: 2.8 s on a 253-quad face)
+_WORK_BASE = 4000
+_WORK_PER_QUAD = 0.5
+
+
+class _Work:
+    """What is left of a face's work cap (node moves); spent by ``_sweep_colour``."""
+
+    def __init__(self, left=np.inf):
+        self.left = left
+
+    @property
+    def spent(self) -> bool:
+        return self.left <= 0
 
 
 def face_bound(loops) -> float:
@@ -120,8 +138,9 @@ _DIR = np.column_stack(
 )
 
 
-def _sweep_colour(P, col, tau):
+def _sweep_colour(P, col, tau, work):
     """Pattern search of every node of ``col`` at once (they share no quad); in place."""
+    work.left -= len(col.nodes)
     X = P[col.stars]  # (c, K, 4, 2)
     cur = _soft_min(X, col.pad, tau)
     step = col.step0.copy()
@@ -147,7 +166,7 @@ def _sweep_colour(P, col, tau):
     return moved.any()
 
 
-def _minmax_smooth(P, quads, fixed, bad, bound, schedules=None):
+def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
     """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
 
     Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
@@ -155,7 +174,7 @@ def _minmax_smooth(P, quads, fixed, bad, bound, schedules=None):
     minimum weighs all the poor corners and moves nodes jointly out of a
     stall, a cold one sharpens the worst; no one order wins everywhere. The
     sweep with the best true worst corner of the region is returned, or the
-    first that reaches ``bound``.
+    first that reaches ``bound``, or the best when ``work`` is spent.
     """
     n = len(P)
     ptr, qid = _stars(quads, n)
@@ -178,13 +197,17 @@ def _minmax_smooth(P, quads, fixed, bad, bound, schedules=None):
             for _ in range(_SWEEPS):
                 moved = False
                 for col in colours:
-                    moved |= _sweep_colour(P, col, tau)
+                    if work.spent:
+                        break
+                    moved |= _sweep_colour(P, col, tau, work)
                 worst = float(corner_jacobians(P, quads[region]).min())
                 stalled = 0 if worst > best[0] + _GAIN else stalled + 1
                 if worst > best[0]:
                     best = (worst, P.copy())
                 if worst >= bound:
                     return P
+                if work.spent:
+                    return best[1]
                 if not moved or stalled == _STALL:
                     break  # this temperature is done, or no longer helps the worst
     return best[1]
@@ -199,11 +222,11 @@ def _flat_fixed_corners(P, quads, fixed, sj, bound):
     return np.flatnonzero((fixed[quads] & obtuse & (sj < bound)).any(1))
 
 
-def _polished(P, quads, fixed, bound):
+def _polished(P, quads, fixed, bound, work):
     """Min-max smoothing around the quads under ``bound``; returns ``P`` and the worst corner."""
     bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
     if len(bad):
-        P = _minmax_smooth(P, quads, fixed, bad, bound)
+        P = _minmax_smooth(P, quads, fixed, bad, bound, work)
     return P, float(corner_jacobians(P, quads).min())
 
 
@@ -257,7 +280,7 @@ def _deficit(P, quads, bound):
     return float(q.min()), float(np.minimum(q - bound, 0.0).sum())
 
 
-def _angle_swaps(P, quads, fixed, bound):
+def _angle_swaps(P, quads, fixed, bound, work):
     """The one edge swap at the worst quads that most lowers the shortfall under ``bound``.
 
     Each candidate (``_swap_candidates``, at the ``_SWAP_QUADS`` worst quads)
@@ -273,18 +296,20 @@ def _angle_swaps(P, quads, fixed, bound):
     bad = bad[q_min[bad] < bound]
     best = None
     for q, r, new in _swap_candidates(quads, bad):
+        if work.spent:
+            break
         if corner_jacobians(P, new).min() <= 0:
             continue
         Qs = quads.copy()
         Qs[q], Qs[r] = new
-        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, _QUICK)
+        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
         w, d = _deficit(Ps, Qs, bound)
         if w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
             best = (d, Ps, Qs)
     if best is None:
         return None
     _, Ps, Qs = best
-    Ps, w = _polished(Ps, Qs, fixed, bound)
+    Ps, w = _polished(Ps, Qs, fixed, bound, work)
     return w, Ps, Qs
 
 
@@ -295,6 +320,8 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
     Jacobians of ``quads`` if already known. New nodes (pillows) get the size
     of the quad they come from; the caller re-evaluates the field if it moved
     nodes. Returns the inputs themselves when no quad is under the bound.
+    The work is capped (``_WORK_BASE``): a face that spends it keeps the best
+    mesh found until then.
     """
     if sj is None:
         sj = corner_jacobians(P, quads)
@@ -302,6 +329,7 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
         return P, quads, h
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:n_fixed] = True
+    work = _Work(_WORK_BASE + _WORK_PER_QUAD * len(quads))
     # candidates: the mesh as it is, with swaps near its bad quads, and with
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)
@@ -315,17 +343,17 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
         cands.append((P3, _swapped(P3, Q3, f3, bound), h3, f3))
     best = None
     for Pc, Qc, hc, fc in cands:
-        Pc, worst = _polished(Pc, Qc, fc, bound)
+        Pc, worst = _polished(Pc, Qc, fc, bound, work)
         if best is None or worst > best[0] + _GAIN:
             best = (worst, Pc, Qc, hc, fc)
-        if worst >= bound:
+        if worst >= bound or work.spent:
             break
     # then angle swaps on the best, one at a time, while the shortfall drops
     for _ in range(_SWAP_ROUNDS):
-        if best[0] >= bound:
+        if best[0] >= bound or work.spent:
             break
         worst, Pc, Qc, hc, fc = best
-        found = _angle_swaps(Pc, Qc, fc, bound)
+        found = _angle_swaps(Pc, Qc, fc, bound, work)
         if found is None or found[0] < worst - _GAIN:
             break
         best = (*found, hc, fc)

@@ -92,3 +92,35 @@ def test_graded_strip_reaches_the_bound_and_is_not_less_regular():
     on = cadquad.quality(cadquad.mesh(strip, size=size))
     assert off.sj_min < 0.6 <= on.sj_min
     assert on.irregular_fraction <= off.irregular_fraction
+
+
+def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
+    """A face the pass cannot mend in its budget: the node moves stop at the cap."""
+    import cadquad._worst as worst
+
+    d = CATALOGUE["rect_hole_coarse"]  # 0.263 before the pass; needs ~1,200 moves to reach 0.6
+    captured = {}
+
+    def record(P, quads, h, n_fixed, bound, sj=None):
+        captured["face"] = (P, quads, h, n_fixed, bound)
+        return P, quads, h
+
+    monkeypatch.setattr(cadquad._face, "improve_worst", record)
+    cadquad.mesh(d.geometry, size=d.size)
+    P, Q, h, nb, bound = captured["face"]
+    moves = []
+    sweep = worst._sweep_colour
+
+    def counted(P, col, tau, work):
+        moves.append(len(col.nodes))
+        return sweep(P, col, tau, work)
+
+    monkeypatch.setattr(worst, "_sweep_colour", counted)
+    monkeypatch.setattr(worst, "_WORK_BASE", 200)
+    monkeypatch.setattr(worst, "_WORK_PER_QUAD", 0.0)
+    P2, Q2, _ = improve_worst(P, Q, h, nb, bound)
+    # the last sweep may start with some budget left and overrun it by one colour
+    assert 200 <= sum(moves) < 200 + max(moves)
+    sj0, sj2 = corner_jacobians(P, Q).min(), corner_jacobians(P2, Q2).min()
+    assert sj0 < sj2 < bound  # some gain, not the full repair of the uncapped pass
+    assert np.array_equal(P2[:nb], P[:nb])
