@@ -10,6 +10,7 @@ size at the nodes, and printed side by side as a markdown table.
     python benchmarks/quality.py --coarse            # their _coarse variants (fast)
     python benchmarks/quality.py --png out/          # also a PNG of every mesh
     python benchmarks/quality.py gear rail --gmsh-blossom
+    python benchmarks/quality.py --strips            # the README's graded strips only
 
 Columns: quads; triangles gmsh left behind; scaled Jacobian min and mean;
 irregular interior nodes (valence not 4); edges whose length lies within
@@ -51,6 +52,20 @@ def _row(domain, tool, n_quads, n_tris, q, seconds, note=""):
     return line + (f" {note}" if note else "")
 
 
+def strips() -> dict:
+    """The README's small, steeply graded strips (issue 16), as catalogue domains."""
+    from domains import Domain
+    from shapely.geometry import box
+    from worst import StripSize
+
+    return {
+        "strip_03": Domain("strip_03", box(0, 0, 1, 0.3), StripSize(0.03, 0.3),
+                           "1 x 0.3 strip, h = 0.03 + 0.3 y", 0.3),
+        "strip_04": Domain("strip_04", box(0, 0, 1, 0.4), StripSize(0.04, 0.2),
+                           "1 x 0.4 strip, h = 0.04 + 0.2 y", 0.4),
+    }  # fmt: skip
+
+
 def run_cadquad(d):
     import cadquad
 
@@ -73,6 +88,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("names", nargs="*", help="catalogue domains (default: the issue's six)")
     ap.add_argument("--coarse", action="store_true", help="use the _coarse variants")
+    ap.add_argument("--strips", action="store_true", help="the README's graded strips")
     ap.add_argument("--png", type=Path, help="write a PNG of each mesh into this folder")
     ap.add_argument("--no-gmsh", action="store_true")
     ap.add_argument(
@@ -81,7 +97,8 @@ def main(argv=None) -> int:
         help="also run gmsh with plain blossom recombination (RecombinationAlgorithm 1)",
     )
     args = ap.parse_args(argv)
-    names = args.names or list(REQUIRED)
+    domains = {**CATALOGUE, **strips()}
+    names = args.names or (list(strips()) if args.strips else list(REQUIRED))
     if args.coarse:
         names = [n if n.endswith("_coarse") else f"{n}_coarse" for n in names]
     if args.png:
@@ -94,7 +111,7 @@ def main(argv=None) -> int:
     print(HEADER)
     notes = []
     for name in names:
-        d = CATALOGUE[name]
+        d = domains[name]
         m, t, err = run_cadquad(d)
         if m is None:
             print(_row(name, "cadquad", "-", "-", {}, None))
