@@ -22,7 +22,10 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
 
 Of the variants (as it is, valence-swapped, pillowed) each is min-max
 smoothed and the one with the best worst corner kept; boundary nodes never
-move (faces that share a CAD edge share its nodes).
+move (faces that share a CAD edge share its nodes). The work of a face is
+capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
+face the pass cannot mend (a topological cause no swap or pillow reaches)
+keeps the best mesh found when the cap is spent.
 """
 
 from __future__ import annotations
