@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import datetime
+import json
 import os
 import platform
+import signal
 import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -83,6 +86,42 @@ def timed_cpu(fn, *args, **kwargs):
     t, c = time.perf_counter(), time.process_time()
     out = fn(*args, **kwargs)
     return out, time.perf_counter() - t, time.process_time() - c
+
+
+def run_script_child(script: Path, mark: str, kind: str, spec: dict, timeout: float) -> dict:
+    """Run ``script --child kind spec`` in a fresh process and read its result line.
+
+    The child prints one JSON line starting with ``mark``. A timeout (the
+    child's whole process group is killed) or a crash is returned as a result,
+    never raised.
+    """
+    cmd = [sys.executable, str(Path(script).resolve()), "--child", kind, json.dumps(spec)]
+    t = time.perf_counter()
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,  # its own process group: workers die with it
+    )
+    try:
+        out, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+        proc.communicate()
+        return {"ok": False, "timeout": True, "error": f"timeout ({timeout:g} s)"}
+    for line in reversed(out.splitlines()):
+        if line.startswith(mark):
+            return json.loads(line[len(mark) :])
+    tail = (err.strip().splitlines() or ["no output"])[-1]
+    return {
+        "ok": False,
+        "crashed": True,
+        "error": f"crashed (exit {proc.returncode}, {time.perf_counter() - t:.1f} s): {tail}",
+    }
 
 
 def median(xs):

@@ -48,15 +48,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import ROOT, fmt, machine_header, median
+from _common import ROOT, fmt, machine_header, median, run_script_child
 
 DEFAULT_DIR = ROOT.parent / "shared" / "real-step"
 #: the small part a warm child meshes (untimed) before the timed call
@@ -281,34 +278,8 @@ def _child(kind: str, spec: dict) -> int:
 # the parent: runs the children, builds the table
 # --------------------------------------------------------------------------------------
 def run_child(kind: str, spec: dict, timeout: float) -> dict:
-    """Run one child; a timeout or a crash is returned as a result, never raised."""
-    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", kind, json.dumps(spec)]
-    t = time.perf_counter()
-    proc = subprocess.Popen(
-        cmd,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,  # its own process group: workers die with it
-    )
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        try:
-            os.killpg(proc.pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        proc.communicate()
-        return {"ok": False, "timeout": True, "error": f"timeout ({timeout:g} s)"}
-    for line in reversed(out.splitlines()):
-        if line.startswith(_MARK):
-            return json.loads(line[len(_MARK) :])
-    tail = (err.strip().splitlines() or ["no output"])[-1]
-    return {
-        "ok": False,
-        "crashed": True,
-        "error": f"crashed (exit {proc.returncode}, {time.perf_counter() - t:.1f} s): {tail}",
-    }
+    """Run one child of this script; a timeout or a crash is returned as a result, never raised."""
+    return run_script_child(Path(__file__), _MARK, kind, spec, timeout)
 
 
 def _time_cell(runs: list[dict], timeout: float, stat, key="time") -> tuple[str, float]:
