@@ -464,7 +464,8 @@ def main(argv=None) -> int:
         "cadquad meshed over the part's. curved %: quads on curved faces. SJ min: worst "
         "scaled Jacobian, signed by the surface normal. free edges / orient. errors: quad "
         "edges used once / run the same way by both quads. V / V CAD: volume enclosed by the "
-        "quads over the CAD volume (parts with solids). gmsh: all surfaces, full-quad; "
+        "quads over the CAD volume (parts with solids). gmsh: all surfaces, blossom full-quad "
+        "unless an extra option says otherwise; "
         "ratio in parentheses when gmsh failed (left out of the median)."
     )
     if notes:
