@@ -234,13 +234,14 @@ def _area(P, Q) -> float:
 
 
 def _mesh_normals(mesh):
-    # planar CAD faces know their normal: use it, so an inverted quad shows up
+    # CAD faces know their normal (a plane's, a curved face's at each quad's
+    # centre): use it, so an inverted quad shows up
     if not mesh.faces:
         return None
     n = np.full((mesh.n_quads, 3), np.nan)
     fids = np.asarray(mesh.face_ids)
     for fid, face in mesh.faces.items():
-        n[fids == fid] = face.normal
+        n[fids == fid] = face.normals()
     return None if np.isnan(n).any() else n
 
 
@@ -256,8 +257,8 @@ def check_shell(mesh=None, *, points=None, quads=None, normals=None) -> ShellRep
     normals : (M, 3) or (M, 4, 3), optional
         Surface normals for the tangent-plane scaled Jacobian (see
         :func:`tangent_scaled_jacobian`). Default: the CAD face normal of
-        each quad when every face of ``mesh`` has a plane frame, else each
-        quad's own normal.
+        each quad (a curved face's at the quad's centre, ``FaceMesh.quad_normals``)
+        when every quad has a face, else each quad's own normal.
 
     Examples
     --------

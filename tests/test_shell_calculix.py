@@ -4,8 +4,8 @@ internal pressure, S4 shells, solved by CalculiX.
 Away from the caps the membrane stresses of a thin cylinder are statically
 determinate: hoop p R / t, axial p R / (2 t), whatever the material; both
 within 2 %. R / t = 100; the middle half of the length is more than 10
-bending lengths sqrt(R t) from either cap. The mesh comes from one function,
-:func:`mesh_source`, so a CAD solid's mesh can replace the hand-made one.
+bending lengths sqrt(R t) from either cap. The mesh is cadquad's mesh of the CAD
+solid (:func:`mesh_source`); the hand-made one of ``fe_cases`` is the reference.
 """
 
 from __future__ import annotations
@@ -32,8 +32,20 @@ H = 0.1  # element size: 64 quads around, 40 along
 
 
 def mesh_source(h: float) -> cadquad.QuadMesh:
-    """The closed cylinder (R = CYL_R, axis z from 0 to CYL_L) as an outward quad shell."""
-    return closed_cylinder_mesh(h, R=CYL_R, L=CYL_L)
+    """The closed cylinder (R = CYL_R, axis z from 0 to CYL_L) as an outward quad shell:
+    cadquad's mesh of the CAD solid (its side, a periodic face with a seam, and two caps)."""
+    bd = pytest.importorskip("build123d")
+    return cadquad.mesh(bd.extrude(bd.Circle(CYL_R), CYL_L), size=h)
+
+
+def test_the_hand_made_and_the_cad_cylinder_agree_on_what_they_hold():
+    """The hand-made mesh (fe_cases) is the reference the CAD mesh replaced."""
+    hand, cad = closed_cylinder_mesh(H, R=CYL_R, L=CYL_L), mesh_source(H)
+    for m in (hand, cad):
+        r = cadquad.check_shell(m)
+        assert r.closed and r.oriented and r.outward
+    assert abs(cadquad.check_shell(cad).volume / cadquad.check_shell(hand).volume - 1) < 0.01
+    assert {f.surface for f in cad.faces.values()} == {"plane", "cylinder"}
 
 
 @pytest.fixture(scope="module", params=["S4", "S4R"])
