@@ -285,6 +285,11 @@ class Conformal(_Revolution, _Polar):
         p = np.tanh(0.5 * self.m * self.c * t)
         p[0], p[-1] = -1.0, 1.0
         self.p = p
+        # the scale is 0 / 0 at the poles: below its value one table step away
+        # (along u' = 0, where z = p) it is held, as the polar layout holds it
+        inner = slice(1, -1)
+        along = 2 * self.rho[inner] / (self.c * self.l0 * self.m * (1 - p[inner] ** 2))
+        self.lens_floor = float(along.min())
 
     def _lens_z(self, uv):
         p = np.interp(uv[:, 1], self.v, self.p)
@@ -332,6 +337,7 @@ class Conformal(_Revolution, _Polar):
             rho = np.interp(uv[:, 1], self.v, self.rho)
             with np.errstate(divide="ignore", invalid="ignore"):
                 sc = 2 * rho / (self.c * self.l0 * self.m * np.abs(1 - z * z))
+            floor = max(floor, self.lens_floor)
             return np.maximum(np.nan_to_num(sc, nan=floor, posinf=floor), floor)
         return self._scale_at_v(uv[:, 1])
 
