@@ -613,10 +613,10 @@ def _revolved_map(face, surf, stype, degenerate: bool):
     return smap
 
 
-def _arclength_map(face, surf, stype):
+def _arclength_map(face, surf, stype, pole=None):
     from OCP.gp import gp_Vec
 
-    from cadquad._surface import ArcLength
+    from cadquad._surface import ArcLength, PolarArcLength
 
     u0, u1, v0, v1, _ = _uv_box(face, surf)
     u, v = np.linspace(u0, u1, _GRID), np.linspace(v0, v1, _GRID)
@@ -627,38 +627,68 @@ def _arclength_map(face, surf, stype):
         for j, vv in enumerate(v.tolist()):
             surf.D1(uu, vv, p, a, b)
             pts[i, j], du[i, j], dv[i, j] = _vec(p), _vec(a), _vec(b)
+    if pole:
+        return PolarArcLength(_surface_name(stype), u, v, pts, du, dv, pole)
     return ArcLength(_surface_name(stype), u, v, pts, du, dv)
 
 
-def _has_degenerated(face) -> bool:
+def _degenerated(face) -> list[np.ndarray]:
+    """The pcurve ends ``(2, 2)`` of each degenerated edge of ``face`` (a pole or apex)."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
     from OCP.TopExp import TopExp_Explorer
 
+    out = []
     exp = TopExp_Explorer(face, _EDGE)
     while exp.More():
-        if BRep_Tool.Degenerated_s(TopoDS.Edge(exp.Current())):
-            return True
+        e = TopoDS.Edge(exp.Current())
         exp.Next()
-    return False
+        if BRep_Tool.Degenerated_s(e):
+            c = BRepAdaptor_Curve2d(e, face)
+            ends = [c.Value(t) for t in BRep_Tool.Range_s(e)]
+            out.append(np.array([[p.X(), p.Y()] for p in ends]))
+    return out
+
+
+def _pole_side(face, ends: list[np.ndarray]):
+    """Which side of the parameter box the degenerated edges lie on (``"u0"``, ...):
+    None if none matters (their pcurves are points), False if no one side holds them."""
+    umin, umax, vmin, vmax = BRepTools.UVBounds_s(face)
+    tol = 1e-7 * (1.0 + max(umax - umin, vmax - vmin))
+    # a pcurve spanning under 1 % of the box is a point (a pole at a corner of the box)
+    span = np.array([umax - umin, vmax - vmin])
+    lines = [e for e in ends if (np.abs(e[1] - e[0]) > 0.01 * span).any()]
+    if not lines:
+        return None
+    sides = set()
+    for e in lines:
+        for name, col, val in (("u0", 0, umin), ("u1", 0, umax), ("v0", 1, vmin), ("v1", 1, vmax)):
+            if np.abs(e[:, col] - val).max() <= tol:
+                sides.add(name)
+    return sides.pop() if len(sides) == 1 else False
 
 
 def _surface_map(face):
     """The flattening of a curved face (cadquad._surface), or the reason there is none."""
     surf = BRepAdaptor_Surface(face, True)
     stype = surf.GetType()
-    degenerate = _has_degenerated(face)
+    ends = _degenerated(face)
     smap = None
     if stype in _REVOLVED:
         try:
-            smap = _revolved_map(face, surf, stype, degenerate)
+            smap = _revolved_map(face, surf, stype, bool(ends))
         except _NoFlattening as exc:
             return None, str(exc)
     if smap is None:
-        if degenerate:
+        pole = _pole_side(face, ends)
+        if pole is False:
             return None, (
-                f"{_surface_name(stype)} surface with a degenerated edge (a pole) off any "
-                "axis of revolution: not supported"
+                f"{_surface_name(stype)} surface with degenerated edges (poles) on more than "
+                "one side of its parameters: not supported"
             )
-        smap = _arclength_map(face, surf, stype)
+        try:
+            smap = _arclength_map(face, surf, stype, pole)
+        except ValueError as exc:
+            return None, f"{_surface_name(stype)} surface: {exc}"
         if not np.isfinite(smap.distortion):
             return None, f"{_surface_name(stype)} surface singular on the face"
     return smap, None

@@ -54,7 +54,15 @@ import numpy as np
 
 from ._sizes import SizeFunction
 
-__all__ = ["SurfaceMap", "Unrolled", "Conformal", "ArcLength", "FlatSize", "cumulative"]
+__all__ = [
+    "SurfaceMap",
+    "Unrolled",
+    "Conformal",
+    "ArcLength",
+    "PolarArcLength",
+    "FlatSize",
+    "cumulative",
+]
 
 # the scale is clamped at this fraction of its largest value: the polar maps
 # are singular at their origin (0 / 0), which a size field must never see
@@ -413,6 +421,103 @@ class ArcLength(SurfaceMap):
 
     def point(self, xy):
         return self._bilinear(self.points, self.uv(xy))
+
+
+class PolarArcLength(ArcLength):
+    """Arc-length flattening around a pole of a parametric surface (a B-spline corner).
+
+    One side of the parameter box is a degenerated edge: ``S`` is one point
+    along it (``pole`` names the side: ``"u0"``, ``"u1"``, ``"v0"``, ``"v1"``).
+    With ``b`` the parameter across that side (0 at the pole) and ``a`` the one
+    along it, the layout is polar: radius ``R(b)``, the arc length from the
+    pole (mean over ``a``), and angle ``Phi(a)``, the surface's own angle at the
+    pole between the directions leaving it (summed on the grid row next to
+    it), closed to 1.5 pi like the other polar layouts. The pole is the
+    origin, one node; the scale is the square root of the area ratio.
+    """
+
+    layout = "polar arc length"
+
+    def __init__(self, kind, u, v, points, du, dv, pole: str):
+        SurfaceMap.__init__(self)
+        self.kind, self.pole = kind, pole
+        self.u, self.v = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
+        self.points = np.asarray(points, dtype=np.float64)
+        # (a, b) grids with the pole at b index 0
+        swap = pole[0] == "u"
+        P, Da, Db = (points, du, dv) if not swap else (points, dv, du)
+        if swap:
+            P, Da, Db = (np.swapaxes(x, 0, 1) for x in (P, Da, Db))
+        self.a = self.u if not swap else self.v
+        self.b = self.v if not swap else self.u
+        rev = pole[1] == "1"
+        if rev:
+            P, Da, Db = P[:, ::-1], Da[:, ::-1], Db[:, ::-1]
+        self.swap, self.rev = swap, rev
+        b_tab = self.b if not rev else self.b[::-1]
+        sb = np.linalg.norm(Db, axis=2).mean(0)
+        self.R = cumulative(np.abs(b_tab - b_tab[0]), sb)
+        apex = P[:, 0].mean(0)
+        ring = P[:, 1] - apex
+        ring /= np.maximum(np.linalg.norm(ring, axis=1, keepdims=True), 1e-300)
+        turn = np.arccos(np.clip(np.einsum("ij,ij->i", ring[1:], ring[:-1]), -1.0, 1.0))
+        phi = np.concatenate([[0.0], np.cumsum(turn)])
+        total = float(phi[-1])
+        if total <= 0:
+            raise ValueError("the directions leaving the pole do not turn")
+        self.k = min(1.0, _WIDEST / total)
+        self.phi = self.k * (phi - 0.5 * total)  # centred on 0
+        self._b_tab = b_tab
+        # scale and distortion on the grid, in the (a, b) order of P
+        rr = self.R[None, :]
+        dphi = np.gradient(self.phi, self.a) if len(self.a) > 1 else np.ones(1)
+        dR = np.gradient(self.R, np.abs(b_tab - b_tab[0]))
+        area = np.linalg.norm(np.cross(Da, Db), axis=2)
+        flat_area = np.abs(rr * dR[None, :] * dphi[:, None])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            sc = np.sqrt(area / flat_area)
+        sc[:, 0] = sc[:, 1]
+        sc = np.nan_to_num(sc, nan=1.0, posinf=1.0)
+        self._sc_ab = np.maximum(sc, _SCALE_FLOOR * max(float(sc.max()), 1e-300))
+        sa = np.linalg.norm(Da, axis=2)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            A = (sa / np.abs(rr * dphi[:, None])) ** 2
+            C = (np.linalg.norm(Db, axis=2) / np.abs(dR[None, :])) ** 2
+            B = np.einsum("ijk,ijk->ij", Da, Db) / np.abs(rr * dphi[:, None] * dR[None, :])
+        A, B, C = (x[:, 1:] for x in (A, B, C))
+        tr, det = A + C, np.maximum(A * C - B * B, 0.0)
+        disc = np.sqrt(np.maximum(0.25 * tr * tr - det, 0.0))
+        lo, hi = 0.5 * tr - disc, 0.5 * tr + disc
+        ok = np.isfinite(hi) & (lo > 1e-12 * hi)
+        self.distortion = float(np.sqrt(hi[ok] / lo[ok]).max()) if ok.any() else float("inf")
+        self.isometric = False
+        self._probe = np.array([0.5 * (self.u[0] + self.u[-1]), 0.5 * (self.v[0] + self.v[-1])])
+        self._step = (1e-4 * (self.u[-1] - self.u[0]), 1e-4 * (self.v[-1] - self.v[0]))
+
+    def _ab(self, uv):
+        return (uv[:, 0], uv[:, 1]) if not self.swap else (uv[:, 1], uv[:, 0])
+
+    def flat(self, uv):
+        a, b = self._ab(_rows(uv))
+        r = np.interp(np.abs(b - self._b_tab[0]), np.abs(self._b_tab - self._b_tab[0]), self.R)
+        ang = np.interp(a, self.a, self.phi)
+        return np.column_stack([r * np.cos(ang), r * np.sin(ang)])
+
+    def uv(self, xy):
+        xy = _rows(xy)
+        r = np.hypot(xy[:, 0], xy[:, 1])
+        ang = np.arctan2(xy[:, 1], xy[:, 0])
+        a = np.interp(ang, self.phi, self.a)
+        db = np.interp(r, self.R, np.abs(self._b_tab - self._b_tab[0]))
+        b = self._b_tab[0] + np.sign(self._b_tab[-1] - self._b_tab[0]) * db
+        return np.column_stack([a, b]) if not self.swap else np.column_stack([b, a])
+
+    def scale(self, xy):
+        uv = self.uv(xy)
+        # the (u, v) grid order of the scale table
+        sc = self._sc_ab[:, ::-1] if self.rev else self._sc_ab
+        sc = sc if not self.swap else sc.T
+        return self._bilinear(sc, uv)
 
 
 class FlatSize:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import cadquad
-from cadquad._surface import ArcLength, Conformal, FlatSize, Unrolled
+from cadquad._surface import ArcLength, Conformal, FlatSize, PolarArcLength, Unrolled
 
 FRAME = (np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
 
@@ -283,3 +283,37 @@ def test_second_order_nodes_of_curved_faces_lie_on_the_surface(serendipity):
     assert np.abs(np.hypot(P[:, 0], P[:, 1]) - 0.6).max() < 1e-12  # mid-side and centre too
     q = cadquad.quality(m)
     assert m.moved_mid_nodes == 0 and q.jacobian_ratio_min > 0.2
+
+
+def test_polar_arc_length_around_a_pole_of_a_parametric_surface():
+    # a sphere octant seen as any parametric surface: pole along v = v0
+    u = np.linspace(0.0, np.pi / 2, 17)
+    v = np.linspace(-np.pi / 2, 0.0, 17)
+    U, V = np.meshgrid(u, v, indexing="ij")
+    pts = np.stack([np.cos(V) * np.cos(U), np.cos(V) * np.sin(U), np.sin(V)], axis=2)
+    du = np.stack([-np.cos(V) * np.sin(U), np.cos(V) * np.cos(U), 0 * U], axis=2)
+    dv = np.stack([-np.sin(V) * np.cos(U), -np.sin(V) * np.sin(U), np.cos(V)], axis=2)
+    smap = PolarArcLength("bspline", u, v, pts, du, dv, "v0")
+    # the pole is the origin; the directions leaving it turn by the octant's 90 degrees
+    assert np.allclose(smap.flat(np.array([[0.1, -np.pi / 2], [1.4, -np.pi / 2]])), 0.0)
+    assert np.isclose(np.ptp(smap.phi), np.pi / 2, rtol=5e-3)  # (chords of the first ring)
+    uv = np.array([[0.3, -1.0], [1.2, -0.2], [0.8, -0.6]])
+    assert np.allclose(smap.uv(smap.flat(uv)), uv, atol=1e-9)
+    assert smap.distortion < 1.6  # the octant's equator is pi/2 long, its radius pi/2 too
+
+
+def test_a_part_with_b_spline_poles_is_meshed_closed():
+    """b3d_key_cap (build123d's key cap example): four rounded corners are B-spline
+    octants with a pole, two B-spline faces have a degenerated edge at a box corner."""
+    from pathlib import Path
+
+    step = Path(__file__).parents[1] / "benchmarks" / "extra-step" / "b3d_key_cap.step"
+    pytest.importorskip("OCP")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a face is repaired once
+        m = cadquad.mesh(step, size=0.447)
+    assert not m.skipped_faces and not m.failed_faces
+    assert sum(f.flattening == "polar arc length" for f in m.faces.values()) == 4
+    free, twice, vol = _shell(m)
+    assert free == 0 and twice == 0 and vol > 0
+    assert cadquad.quality(m).sj_min > 0.4
