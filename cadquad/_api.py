@@ -39,9 +39,25 @@ def _is_cad(geometry) -> bool:
     return False
 
 
+#: keyword options that are angles: given in degrees (as ``feature_angle``), kept in
+#: radians by the option dataclasses
+ANGLE_OPTIONS = ("min_line_angle", "flat_angle_guard", "tip_angle", "retry_guards")
+
+
 def face_options(**kw) -> FaceOptions:
-    """Build :class:`FaceOptions` from flat keyword options of :func:`mesh`."""
+    """Build :class:`FaceOptions` from flat keyword options of :func:`mesh`.
+
+    Angles (``ANGLE_OPTIONS``) are given in degrees, like ``feature_angle``.
+    """
     from dataclasses import fields
+
+    for key in ANGLE_OPTIONS:
+        if key in kw:
+            val = kw[key]
+            if key == "retry_guards":
+                kw[key] = tuple(float(np.deg2rad(g)) for g in val)
+            else:
+                kw[key] = float(np.deg2rad(val))
 
     split_keys = {f.name for f in fields(SplitOptions)}
     face_keys = {f.name for f in fields(FaceOptions)} - {"split"}
@@ -115,7 +131,9 @@ def mesh(
         ``min_jacobian``, ``repair_rounds``, ``retry_guards``,
         ``retry_weights``, ``retry_below``, ``retry_quality``, ``retry_margin``, ``mapped``,
         ``tip_angle``, ``compiled``, ``weights``, ``closure_weights``,
-        ``min_line_angle``, ``flat_angle_guard``, ``max_loops``. The paper's
+        ``min_line_angle``, ``flat_angle_guard``, ``max_loops``. Angles in
+        degrees (``min_line_angle``, ``flat_angle_guard``, ``tip_angle``,
+        ``retry_guards``), as ``feature_angle``. The paper's
         algorithm alone: ``lookahead=False, glide=False, mapped=False,
         retry_weights=(), retry_guards=()``.
 

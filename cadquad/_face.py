@@ -61,7 +61,8 @@ class FaceOptions:
         nodes and the kernels are compiled; see ``_kernels.auto_kernels``).
         Both give the same mesh.
     tip_angle : float
-        Boundary corners sharper than this (radians) get a kite quad of
+        Boundary corners sharper than this (radians here; degrees as a keyword of
+        :func:`cadquad.mesh`) get a kite quad of
         their own before splitting (0 turns it off).
     retry_guards, retry_weights, retry_below : tuple of float, tuple of Weights, int
         Faces with at most ``retry_below`` boundary nodes are also meshed

@@ -88,7 +88,8 @@ class SplitOptions:
     closure_weights : tuple of Weights
         The two loops of the six-node closure (§3.2).
     min_line_angle : float
-        Smallest angle (radians) between a splitting line and the boundary.
+        Smallest angle between a splitting line and the boundary (radians here;
+        every angle keyword of :func:`cadquad.mesh` is in degrees).
     flat_angle_guard : float
         A fixed boundary node may not end as a quad corner whose angle is
         within this of π or of 0 (30°: such a corner has scaled Jacobian at

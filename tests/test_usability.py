@@ -180,3 +180,17 @@ def test_progress_callback_counts_polygons_and_cad_faces():
         )
         n = len(mesh.faces)
         assert calls == [(k, n) for k in range(n + 1)], (workers, calls)
+
+
+def test_angle_options_are_in_degrees_like_feature_angle():
+    from cadquad._api import face_options
+
+    opt = face_options(min_line_angle=5.0, flat_angle_guard=30.0, tip_angle=12.0, retry_guards=(8,))
+    assert np.isclose(opt.split.min_line_angle, np.deg2rad(5.0))
+    assert np.isclose(opt.split.flat_angle_guard, np.deg2rad(30.0))
+    assert np.isclose(opt.tip_angle, np.deg2rad(12.0))
+    assert np.allclose(opt.retry_guards, [np.deg2rad(8.0)])
+    # the defaults, written in degrees, change nothing
+    a = cadquad.mesh(box(0, 0, 2, 1), size=0.2, min_line_angle=5.0, flat_angle_guard=30.0)
+    b = cadquad.mesh(box(0, 0, 2, 1), size=0.2)
+    assert np.array_equal(a.quads, b.quads)
