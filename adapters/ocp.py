@@ -1448,7 +1448,11 @@ class _Discretization:
         if self.field is None:
             return self.user_size
         if face.smap is not None:
-            return self.field  # model-space caps; a curved face bulges out of its edges' box
+            # the caps that reach the face's own box (it bulges out of its edges' box)
+            box = Bnd_Box()
+            BRepBndLib.Add_s(face.shape, box)
+            near = self.field.near(_vec(box.CornerMin()), _vec(box.CornerMax()))
+            return near if len(near.caps) else self.user_size
         pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
         near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
         return self.user_size if near is None else near
