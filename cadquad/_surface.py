@@ -20,7 +20,10 @@ Three layouts, by what the surface allows:
   single point at the origin. A sector wider than 1.5 pi (a shallow cone)
   would nearly touch itself across its seam; it is closed to 1.5 pi by the
   conformal power map ``w = c z^m``, which keeps angles and lets the scale
-  vary as ``|z|^(1 - m) / (c m)``.
+  vary as ``|z|^(1 - m) / (c m)``. A whole cone (all the way round its apex)
+  is opened to 1.5 pi the same way: the seam lies on both sides of the apex,
+  and one or two quads there would wrap round the axis (a corner of a full
+  turn in model space).
 - **Conformal** (torus, sphere, surface of revolution): with meridian
   radius ``rho(v)`` and arc length ``s(v)``, ``t(v) = integral ds / rho``
   makes ``(u, t)`` conformal: ``ds^2 = rho^2 (du^2 + dt^2)``. The flat
@@ -70,6 +73,7 @@ _SCALE_FLOOR = 1e-3
 # widest sector angle a polar layout keeps (beyond it the power map closes it)
 _WIDEST = 1.5 * math.pi
 _POWER_SAMPLES = 513  # table of a power-mapped cone's radius
+_APEX_GRADING = 4.0  # an opened cone's scale grows at most this much toward its apex
 
 
 def cumulative(x: np.ndarray, f: np.ndarray) -> np.ndarray:
@@ -193,7 +197,15 @@ class Unrolled(_Revolution, _Polar):
         self.layout = "sector"
         sin_a = abs(slope)
         width = sin_a * self.u_span
-        if width > _WIDEST and len(self.v) < _POWER_SAMPLES:
+        # a face turning all the way round its apex has the seam on both sides of the
+        # apex: its quads there need corners of less than half a turn around the axis
+        # in model space, so the sector is opened to 1.5 pi (three quads at the apex)
+        around = self.u_span > 2 * math.pi * (1 - 1e-9)
+        at_apex = float(self.rho.min()) <= 1e-7 * float(self.rho.max())
+        m = min(1.0, _WIDEST / width) if width > 0 else 1.0
+        if around and at_apex:
+            m = _WIDEST / width
+        if m != 1.0 and len(self.v) < _POWER_SAMPLES:
             # the power map's radius is not linear in v: tabulate it densely
             v_new = np.linspace(self.v[0], self.v[-1], _POWER_SAMPLES)
             self.rho, self.z, self.s = (
@@ -202,8 +214,7 @@ class Unrolled(_Revolution, _Polar):
             self.v = v_new
         # distance from the apex along the generatrix
         apex = self.rho / sin_a
-        m = min(1.0, _WIDEST / width) if width > 0 else 1.0
-        if m < 1.0:  # conformal power map: angles kept, the scale varies with the radius
+        if m != 1.0:  # conformal power map: angles kept, the scale varies with the radius
             self.isometric = False
             self.layout = "sector (power map)"
         # w = c z^m, c keeping the farthest radius: |dw| = c m |z|^(m - 1) |dz|
@@ -211,9 +222,20 @@ class Unrolled(_Revolution, _Polar):
         self.k = m * sin_a
         self.r = c * apex**m
         self.sc = np.ones_like(apex)
-        if m < 1.0:
-            with np.errstate(divide="ignore"):
-                self.sc = apex ** (1.0 - m) / (c * m)
+        if m != 1.0:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                sc = apex ** (1.0 - m) / (c * m)
+            # at the apex itself 0 or infinity: held at its value one table step away
+            tip = apex <= 1e-7 * apex.max()
+            if tip.any():
+                sc[tip] = sc[1] if tip[0] else sc[-2]
+            if m > 1.0:
+                # opened, the flat plane shrinks toward the apex as |z|^(m - 1): sizes
+                # that followed it all the way would grade the apex's fan down to nothing
+                # (a fan of quads there is as good at any size), so the scale is held
+                # at _APEX_GRADING times its value at the far end
+                sc = np.minimum(sc, _APEX_GRADING * sc[np.argmax(apex)])
+            self.sc = sc
 
     def flat(self, uv):
         uv = _rows(uv)

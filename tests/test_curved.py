@@ -37,7 +37,8 @@ def test_cylinder_and_cone_unroll_isometrically():
     v = np.array([0.0, 2.0])
     cyl = Unrolled("cylinder", FRAME, v, np.full(2, 0.7), v, (0.0, 2 * np.pi))
     # a cone of half-angle 30 degrees: rho = 1 - v sin(30), z = v cos(30)
-    cone = Unrolled("cone", FRAME, v, 1.0 - 0.5 * v, np.sqrt(3) / 2 * v, (0.0, 2 * np.pi))
+    # (a part of it: all the way round its apex the sector is opened, see below)
+    cone = Unrolled("cone", FRAME, v, 1.0 - 0.5 * v, np.sqrt(3) / 2 * v, (0.0, 1.5 * np.pi))
     for smap in (cyl, cone):
         assert smap.isometric
         xy, uv = _flat_points(smap)
@@ -47,7 +48,24 @@ def test_cylinder_and_cone_unroll_isometrically():
         assert np.allclose(smap.scale(xy), 1.0)
     assert cyl.layout == "strip" and cone.layout == "sector"
     # the cone's apex (v = 2, rho = 0) is one point: the origin
-    assert np.allclose(cone.flat(np.array([[0.3, 2.0], [5.0, 2.0]])), 0.0, atol=1e-12)
+    assert np.allclose(cone.flat(np.array([[0.3, 2.0], [4.0, 2.0]])), 0.0, atol=1e-12)
+
+
+def test_a_whole_cone_is_opened_at_its_apex_and_stays_conformal():
+    v = np.array([0.0, 2.0])
+    cone = Unrolled("cone", FRAME, v, 1.0 - 0.5 * v, np.sqrt(3) / 2 * v, (0.0, 2 * np.pi))
+    assert cone.layout == "sector (power map)" and not cone.isometric
+    assert np.isclose(cone.k * 2 * np.pi, 1.5 * np.pi)  # three quads' room at the apex
+    xy, _ = _flat_points(cone)
+    G = _metric(cone, xy)
+    s = cone.scale(xy)
+    # conformal: the metric is isotropic; the scale (for sizes) follows it to the
+    # tables' resolution wherever it is not held (toward the apex it is capped)
+    assert np.abs(G[:, 0, 0] / G[:, 1, 1] - 1).max() < 1e-3
+    assert np.abs(G[:, 0, 1] / G[:, 0, 0]).max() < 1e-3
+    held = np.isclose(s, s.max())
+    assert (~held).any()
+    assert np.abs(G[~held] / s[~held, None, None] ** 2 - np.eye(2)).max() < 1e-2
 
 
 def test_a_shallow_cone_is_closed_by_the_power_map_and_stays_conformal():
@@ -317,3 +335,35 @@ def test_a_part_with_b_spline_poles_is_meshed_closed():
     free, twice, vol = _shell(m)
     assert free == 0 and twice == 0 and vol > 0
     assert cadquad.quality(m).sj_min > 0.4
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_random_primitives_give_valid_closed_shells(seed):
+    """Cylinders, cones (with and without apex), tori, spheres, filleted, drilled and
+    chamfered boxes of random proportions, at random sizes (8 to 40 per diagonal)."""
+    bd = pytest.importorskip("build123d")
+    rng = np.random.default_rng(seed)
+    made = [
+        bd.Cylinder(rng.uniform(0.2, 2), rng.uniform(0.1, 3)),
+        bd.Cone(
+            rng.uniform(0.3, 2), rng.choice([0.0, rng.uniform(0.05, 1.5)]), rng.uniform(0.2, 3)
+        ),
+        bd.Torus(2.0, rng.uniform(0.2, 1.5)),
+        bd.Sphere(rng.uniform(0.2, 2)),
+    ]
+    b = bd.Box(*rng.uniform(1, 3, 3))
+    small = min(b.bounding_box().size)
+    made += [
+        bd.fillet(b.edges(), 0.45 * small * rng.uniform(0.1, 1)),
+        b - bd.Cylinder(rng.uniform(0.05, 0.45) * small, 10),
+        bd.chamfer(b.edges(), 0.3 * small * rng.uniform(0.1, 1)),
+    ]
+    for shape in made:
+        h = shape.bounding_box().diagonal / rng.uniform(8, 40)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # local repairs are logged as warnings
+            m = cadquad.mesh(shape, size=h)
+        assert not m.skipped_faces and not m.failed_faces
+        free, twice, vol = _shell(m)
+        assert free == 0 and twice == 0 and vol > 0
+        assert cadquad.quality(m).inverted == 0
