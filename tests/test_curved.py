@@ -61,7 +61,7 @@ def test_a_whole_cone_is_opened_at_its_apex_and_stays_conformal():
     s = cone.scale(xy)
     # conformal: the metric is isotropic; the scale (for sizes) follows it to the
     # tables' resolution wherever it is not held (toward the apex it is capped)
-    assert np.abs(G[:, 0, 0] / G[:, 1, 1] - 1).max() < 1e-3
+    assert np.abs(G[:, 0, 0] / G[:, 1, 1] - 1).max() < 1e-2  # (a 513-row table)
     assert np.abs(G[:, 0, 1] / G[:, 0, 0]).max() < 1e-3
     held = np.isclose(s, s.max())
     assert (~held).any()
