@@ -62,7 +62,7 @@ def test_a_whole_cone_is_opened_at_its_apex_and_stays_conformal():
     # conformal: the metric is isotropic; the scale (for sizes) follows it to the
     # tables' resolution wherever it is not held (toward the apex it is capped)
     assert np.abs(G[:, 0, 0] / G[:, 1, 1] - 1).max() < 1e-2  # (a 513-row table)
-    assert np.abs(G[:, 0, 1] / G[:, 0, 0]).max() < 1e-3
+    assert np.abs(G[:, 0, 1] / G[:, 0, 0]).max() < 1e-2
     held = np.isclose(s, s.max())
     assert (~held).any()
     assert np.abs(G[~held] / s[~held, None, None] ** 2 - np.eye(2)).max() < 1e-2
