@@ -2206,7 +2206,11 @@ def describe(shape_or_path) -> list[dict]:
     out = []
     for fid, face in face_ids(shape).items():
         with _kernel_guard("describing it", f"face {fid}"):
-            frame, _ = _plane_frame(face)
+            frame, reason = _plane_frame(face)
+            layout = "plane" if frame is not None else None
+            if frame is None and reason != _TESSELLATED:
+                smap, reason = _surface_map(face)
+                layout = None if smap is None else smap.layout
             if BRep_Tool.IsGeometric_s(face):
                 stype = BRepAdaptor_Surface(face, False).GetType()
                 surface = str(stype.name).replace("GeomAbs_", "")
@@ -2222,6 +2226,8 @@ def describe(shape_or_path) -> list[dict]:
                 "id": fid,
                 "surface": surface,
                 "planar": frame is not None,
+                "flattening": layout,  # how it is meshed; None: skipped, for ``reason``
+                "reason": None if layout else reason,
                 "area": float(props.Mass()),
                 "n_edges": int(emap.Extent()),
             }

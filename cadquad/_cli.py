@@ -3,8 +3,8 @@
 Input files
 -----------
 ``.step`` / ``.stp`` / ``.brep`` / ``.brp``
-    CAD models; every planar face is meshed (needs ``cadquad[cadquery]`` or
-    another OCP install).
+    CAD models; every face is meshed, planar and curved (``--planar-only``: the
+    planar ones); needs ``cadquad[cadquery]`` or another OCP install.
 ``.geojson`` / ``.json``
     A GeoJSON ``Polygon`` or ``MultiPolygon`` geometry, a ``Feature`` holding
     one, a ``FeatureCollection`` or a ``GeometryCollection`` (every polygon in
@@ -460,14 +460,15 @@ def _cmd_info(args, parser) -> int:
     else:
         faces = _describe_polygons(geometry)
 
-    head = ["face", "surface", "planar", "area", "edges"]
+    head = ["face", "surface", "planar", "area", "edges", "meshed as"]
     if args.size is not None:
         head.append(f"quads @ h={args.size:g}")
     rows = []
-    total_area = 0.0
+    total_area = mesh_area = 0.0
     total_quads = 0.0
     for f in faces:
         planar = bool(f.get("planar"))
+        layout = f.get("flattening", "plane" if planar else None)
         area = float(f.get("area", float("nan")))
         r = [
             str(f.get("id")),
@@ -475,13 +476,16 @@ def _cmd_info(args, parser) -> int:
             "yes" if planar else "no",
             f"{area:.6g}",
             str(f.get("n_edges", "?")),
+            layout or "(skipped)",
         ]
         if planar:
             total_area += area
+        if layout:
+            mesh_area += area
         if args.size is not None:
-            est = area / args.size**2 if planar else 0.0
+            est = area / args.size**2 if layout else 0.0
             total_quads += est
-            r.append(f"~{est:,.0f}" if planar else "(skipped)")
+            r.append(f"~{est:,.0f}" if layout else "(skipped)")
         rows.append(r)
     widths = [
         max(len(h), *(len(r[k]) for r in rows)) if rows else len(h) for k, h in enumerate(head)
@@ -491,7 +495,10 @@ def _cmd_info(args, parser) -> int:
     for r in rows:
         print("  ".join(c.rjust(w) for c, w in zip(r, widths)))
     n_planar = sum(1 for f in faces if f.get("planar"))
+    n_mesh = sum(1 for f in faces if f.get("flattening", "plane" if f.get("planar") else None))
     summary = f"{len(faces)} face(s), {n_planar} planar, planar area {total_area:.6g}"
+    if n_mesh != n_planar:
+        summary += f"; {n_mesh} to mesh, area {mesh_area:.6g}"
     if args.size is not None:
         summary += f", about {total_quads:,.0f} quads at size {args.size:g}"
     print(summary)
@@ -527,7 +534,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     parser = argparse.ArgumentParser(
         prog="cadquad",
-        description="All-quadrilateral meshes of planar CAD faces and polygons.",
+        description="All-quadrilateral meshes of CAD faces (planar and curved) and polygons.",
     )
     parser.add_argument("--version", action="version", version=f"cadquad {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -541,7 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
         "mesh",
         parents=[common],
         help="mesh a STEP/BREP file or a polygon file",
-        description="Mesh every planar face of a STEP/BREP model, or the polygons of a "
+        description="Mesh every face of a STEP/BREP model, or the polygons of a "
         "GeoJSON/WKT file, and write the mesh (format from the extension of -o).",
     )
     m.add_argument("input", help="a .step/.stp/.brep/.brp, .geojson/.json or .wkt file")
@@ -620,7 +627,8 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[common],
         help="list the faces of a model",
         description="List the faces of a STEP/BREP model (or the parts of a polygon file): "
-        "surface type, planar or not, area, number of edges, and the estimated quad "
+        "surface type, planar or not, area, number of edges, how it is meshed (its "
+        "flattening, or why it is skipped), and the estimated quad "
         "count for --size.",
     )
     i.add_argument("input", help="a .step/.stp/.brep/.brp, .geojson/.json or .wkt file")

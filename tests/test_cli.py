@@ -192,8 +192,8 @@ def test_info_polygon(plate_json, capsys):
     assert main(["info", str(plate_json), "--size", "0.25"]) == 0
     out = capsys.readouterr().out.splitlines()
     row = out[2].split()
-    assert row[:5] == ["1", "plane", "yes", "2", "4"]  # 4 edges between the corners
-    assert row[5] == "~32"
+    assert row[:6] == ["1", "plane", "yes", "2", "4", "plane"]  # 4 edges between the corners
+    assert row[6] == "~32"
     assert out[-1].startswith("1 face(s), 1 planar")
 
 
@@ -493,6 +493,8 @@ def test_info_step_file(box_step, capsys):
     # planar area: 2 (10 x 6) - hole on top and bottom + 2 (10 x 4) + 2 (6 x 4)
     area = 2 * 60 - 2 * np.pi + 80 + 48
     assert f"planar area {area:.6g}" in out
+    # the bore is meshed too (unrolled), and counted
+    assert "7 to mesh" in out and "strip" in out
 
 
 @pytest.mark.parametrize("workers", [None, 2])
