@@ -13,7 +13,8 @@ ratio cadquad / gmsh (above 1: cadquad is slower).
 
 Size fields: the dock at h = 0.02 (submapped) and the two-hole plate at
 h = 0.0088 (the general pipeline) given as a constant, as a Python callable,
-as ``BoundarySizes`` at the face's vertices and as a ``BackgroundMesh`` (each
+as ``BoundarySizes`` at the face's vertices and at its outline resampled at
+about 5,000 points, and as a ``BackgroundMesh`` (each
 giving h everywhere), so every row asks for the same mesh and the ratio to
 the constant row is what the size field costs (on the dock the mesh is the
 same; on the plate a variable size integrates h along each splitting line
@@ -122,12 +123,23 @@ SIZE_FIELD_FACES = (("dock", 0.02), ("plate_two_holes", 0.0088))
 
 
 def _flat_fields(g, h):
-    """The size ``h`` everywhere, four ways: constant, callable, BoundarySizes, BackgroundMesh."""
+    """The size ``h`` everywhere as five rows: constant, callable, BoundarySizes, BackgroundMesh.
+
+    ``(label, make)`` pairs: each row's field is made afresh before each run (untimed),
+    so what a field builds on its first call (``BoundarySizes``' lattices with more
+    than 256 points) is in every run's time. ``BoundarySizes`` twice: at the face's
+    vertices, and at its outline resampled at about 5,000 points.
+    """
     import numpy as np
+    import shapely
 
     import cadquad
 
-    verts = np.concatenate([np.asarray(r.coords)[:-1] for r in (g.exterior, *g.interiors)])
+    def vertices(geom):
+        return np.concatenate([np.asarray(r.coords)[:-1] for r in (geom.exterior, *geom.interiors)])
+
+    verts = vertices(g)
+    dense = vertices(shapely.segmentize(g, g.length / 5000))
     x0, y0, x1, y1 = g.bounds
     gx, gy = np.meshgrid(np.linspace(x0, x1, 31), np.linspace(y0, y1, 31))
     pts = np.column_stack([gx.ravel(), gy.ravel()])
@@ -136,15 +148,19 @@ def _flat_fields(g, h):
         [np.column_stack([a, a + 1, a + 32]), np.column_stack([a, a + 32, a + 31])]
     )
     return [
-        ("constant", h),
-        ("callable", _Flat(h)),
+        ("constant", lambda: h),
+        ("callable", lambda: _Flat(h)),
         (
             f"BoundarySizes ({len(verts)} vertices)",
-            cadquad.BoundarySizes(verts, np.full(len(verts), h)),
+            lambda: cadquad.BoundarySizes(verts, np.full(len(verts), h)),
+        ),
+        (
+            f"BoundarySizes ({len(dense)} outline points)",
+            lambda: cadquad.BoundarySizes(dense, np.full(len(dense), h)),
         ),
         (
             "BackgroundMesh (1,800 triangles)",
-            cadquad.BackgroundMesh(pts, tri, np.full(len(pts), h)),
+            lambda: cadquad.BackgroundMesh(pts, tri, np.full(len(pts), h)),
         ),
     ]
 
@@ -152,7 +168,7 @@ def _flat_fields(g, h):
 def size_fields(repeats: int, scale: float) -> None:
     import cadquad
 
-    print("### Size fields (h everywhere, given four ways)\n")
+    print("### Size fields (h everywhere, given five ways)\n")
     print(
         "| face | size | quads | median s | CPU s | ratio to constant | CPU ratio |"
         "\n|---|---|---:|---:|---:|---:|---:|"
@@ -165,8 +181,8 @@ def size_fields(repeats: int, scale: float) -> None:
         cpus = {label: [] for label, _ in cases}
         quads = {}
         for _ in range(repeats):
-            for label, size in cases:  # interleaved, so a slow phase hurts every row
-                m, t, c = timed_cpu(cadquad.mesh, g, size=size)
+            for label, make in cases:  # interleaved, so a slow phase hurts every row
+                m, t, c = timed_cpu(cadquad.mesh, g, size=make())
                 times[label].append(t)
                 cpus[label].append(c)
                 quads[label] = m.n_quads

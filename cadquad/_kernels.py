@@ -57,6 +57,10 @@ _PUBLIC = (
     "glide",
     "segments_blocked",
     "shepard",
+    "shepard_sums",
+    "shepard_level",
+    "shepard_refine",
+    "shepard_charges",
     "locate_linear",
 )
 

@@ -6,6 +6,7 @@ import numba as nb
 import numpy as np
 
 from ._linesize import MAX_SAMPLES, REL_FLAT, SAMPLES_PER_H
+from ._shepard_nb import shepard_charges, shepard_level, shepard_refine, shepard_sums  # noqa: F401
 from ._smooth import _GROW_STEPS as GROW_STEPS
 from ._smooth import _NEAR_FLAT as NEAR_FLAT
 

@@ -18,6 +18,7 @@ import numpy as np
 import shapely
 
 from ._errors import SizeError
+from ._shepard import EXACT_MAX, ShepardLevels
 
 __all__ = ["BoundarySizes", "BackgroundMesh", "SizeFunction", "as_size_function", "SizeLike"]
 
@@ -30,6 +31,14 @@ class BoundarySizes:
     values: it reproduces the given value at each prescribed point, varies
     smoothly between them and never leaves the range of the given values, so
     it is positive wherever they are.
+
+    With more than 256 points the sums are done by multilevel summation
+    (``cadquad._shepard``; its lattices are built on the first call): a
+    query then costs about 0.1 µs whatever the number of points, and the
+    value is within 0.3 % of the exact sum (measured at most 0.13 % for
+    sizes spanning a factor of 10; a constant field stays exact), still
+    continuous, in range and exact at the prescribed points. Queries
+    outside the points' box widened by 10 % get the exact sum.
 
     Parameters
     ----------
@@ -58,21 +67,47 @@ class BoundarySizes:
         _check_sizes(vals, pts, "BoundarySizes")
         self.points = pts[:, :2].copy()
         self.sizes = vals.copy()
+        self._levels: ShepardLevels | None = None
 
     def __call__(self, points: np.ndarray) -> np.ndarray:
         q = np.asarray(points, dtype=np.float64)[:, :2]
         qx, qy = np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
-        px, py = self.points[:, 0].copy(), self.points[:, 1].copy()
         kernels = _loaded_kernels()
+        levels = self._multilevel(kernels)
+        if levels is None:
+            return self._exact(qx, qy, kernels)
+        inside = levels.inside(qx, qy)
+        if inside.all():
+            return levels(qx, qy, kernels)
+        out = np.empty(len(q))
+        out[inside] = levels(qx[inside], qy[inside], kernels)
+        out[~inside] = self._exact(qx[~inside], qy[~inside], kernels)
+        return out
+
+    def _multilevel(self, kernels):
+        """The multilevel sums (``_shepard``), built on first use; ``None``: sum exactly.
+
+        Few points (at most ``EXACT_MAX``) are summed directly, as are points
+        that all coincide (no box to put lattices on).
+        """
+        if self._levels is None and len(self.sizes) > EXACT_MAX:
+            lo, hi = self.points.min(0), self.points.max(0)
+            if (hi - lo).max() > 1e-9 * (1.0 + float(np.abs(self.points).max())):
+                self._levels = ShepardLevels(self.points, self.sizes, kernels)
+        return self._levels
+
+    def _exact(self, qx: np.ndarray, qy: np.ndarray, kernels) -> np.ndarray:
+        """Shepard's sum over every prescribed point."""
+        px, py = self.points[:, 0].copy(), self.points[:, 1].copy()
         if kernels is not None:
             return kernels.shepard(qx, qy, px, py, self.sizes)
         # blocks of about half a million point pairs, one coordinate at a time (an
         # axis of length 2 is the slowest thing numpy sums over); the sums over the
         # prescribed points are sequential (cumsum), in the kernel's order, so both
         # give the same sizes, bit for bit
-        out = np.empty(len(q))
+        out = np.empty(len(qx))
         step = max(1, (1 << 19) // max(len(px), 1))
-        for a in range(0, len(q), step):
+        for a in range(0, len(qx), step):
             bx, by = qx[a : a + step, None], qy[a : a + step, None]
             dx = bx - px
             d2 = dx * dx

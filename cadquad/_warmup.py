@@ -37,6 +37,9 @@ def warm_up() -> None:
     # the size fields' kernels (used once this process has the kernels loaded)
     q = np.array([[0.2, 0.1], [0.5, 0.5]])
     BoundarySizes([[0, 0], [1, 0]], [0.1, 0.2])(q)
+    ring = np.linspace(0, 2 * np.pi, 400)[:-1]  # enough points for the multilevel sums
+    ring = np.column_stack([np.cos(ring), np.sin(ring)])
+    BoundarySizes(ring, 0.1 + 0.1 * ring[:, 0] ** 2)(q)
     BackgroundMesh([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], [0.1, 0.2, 0.3])(q)
 
 

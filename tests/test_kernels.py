@@ -318,6 +318,28 @@ def test_boundary_sizes_kernel_matches_reference(monkeypatch):
     np.testing.assert_array_equal(ref, fast)
 
 
+@pytest.mark.parametrize("n", [400, 3000])
+def test_boundary_sizes_multilevel_kernels_match_reference(n):
+    """The lattices of ``_shepard`` and the values at queries, bit for bit, both ways."""
+    from cadquad import _shepard, _shepard_nb
+
+    rng = np.random.default_rng(13)
+    t = rng.random(n) * 2 * np.pi  # points on two circles and a few scattered: dense and sparse
+    pts = np.column_stack([np.cos(t), np.sin(t)]) * np.where(np.arange(n) % 2, 0.3, 1.0)[:, None]
+    pts[: n // 10] = rng.uniform(-1, 1, (n // 10, 2))
+    vals = 0.01 + rng.random(n)
+    ref = _shepard.ShepardLevels(pts, vals, None)
+    fast = _shepard.ShepardLevels(pts, vals, _shepard_nb)
+    assert len(ref.lattices) > 2
+    for (d0, n0), (d1, n1) in zip(ref.lattices, fast.lattices):
+        np.testing.assert_array_equal(d0, d1)
+        np.testing.assert_array_equal(n0, n1)
+    q = np.concatenate([rng.uniform(-1.1, 1.1, (5000, 2)), pts[:30], pts[:30] + 1e-13])
+    q = q[ref.inside(q[:, 0], q[:, 1])]
+    qx, qy = np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
+    np.testing.assert_array_equal(ref(qx, qy, None), ref(qx, qy, _shepard_nb))
+
+
 def test_background_mesh_kernel_matches_reference(monkeypatch):
     import cadquad
 

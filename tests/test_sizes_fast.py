@@ -112,18 +112,120 @@ def test_background_buckets_match_the_rtree_reference():
     np.testing.assert_allclose(bg(q), _background_reference(bg, q), rtol=1e-12, atol=0)
 
 
+def _shepard_reference(pts, vals, q):
+    """Shepard's value as written: every query against every prescribed point."""
+    d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):  # at a prescribed point: set below
+        w = 1.0 / d2
+        ref = (w @ vals) / w.sum(1)
+    at = d2.min(1) == 0
+    ref[at] = vals[d2[at].argmin(1)]  # at a prescribed point: its own value
+    return ref
+
+
 def test_boundary_sizes_blocks_match_the_all_pairs_formula():
     rng = np.random.default_rng(5)
     pts = rng.random((300, 2))
     vals = 0.01 + rng.random(300)
     bs = cadquad.BoundarySizes(pts, vals)
     q = np.concatenate([rng.uniform(-0.5, 1.5, (7000, 2)), pts[:50]])
-    d2 = ((q[:, None, :] - pts[None, :, :]) ** 2).sum(-1)
-    with np.errstate(divide="ignore", invalid="ignore"):  # at a prescribed point: set below
-        w = 1.0 / d2
-        ref = (w @ vals) / w.sum(1)
-    ref[-50:] = vals[:50]  # at a prescribed point: its own value
-    np.testing.assert_allclose(bs(q), ref, rtol=1e-12, atol=0)
+    exact = bs._exact(np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1]), None)
+    np.testing.assert_allclose(exact, _shepard_reference(pts, vals, q), rtol=1e-12, atol=0)
+
+
+def _exact(bs, q):
+    """Shepard's exact value (the blocks, tested against the all-pairs formula above)."""
+    return bs._exact(np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1]), None)
+
+
+def _plate_points(n=None):
+    """The benchmark plate's 1,444 vertices, or its outline resampled at about ``n`` points."""
+    g = CATALOGUE["plate_two_holes"].geometry
+    if n is not None:
+        g = shapely.segmentize(g, g.length / n)
+    return g, np.concatenate([np.asarray(r.coords)[:-1] for r in (g.exterior, *g.interiors)])
+
+
+@pytest.mark.parametrize("n", [None, 5000])
+@pytest.mark.parametrize("field", ["random", "graded"])
+def test_boundary_sizes_many_points_stay_close_to_exact_shepard(n, field):
+    """Beyond EXACT_MAX points the multilevel sums (``_shepard``) replace the exact ones.
+
+    Sizes spanning a factor of 10, at random per point (the worst case: the
+    error scales with the spread of the sizes next to the value) or graded
+    across the plate; queries at random in its box, on its outline and near
+    the prescribed points.
+    """
+    from cadquad._shepard import EXACT_MAX
+
+    rng = np.random.default_rng(7)
+    g, pts = _plate_points(n)
+    assert len(pts) > EXACT_MAX
+    if field == "random":
+        vals = 0.004 + 0.036 * rng.random(len(pts))
+    else:
+        vals = 0.004 + 0.036 * (pts[:, 0] / 2.0) ** 2
+    x0, y0, x1, y1 = g.bounds
+    q = np.concatenate(
+        [
+            rng.uniform([x0, y0], [x1, y1], (8000, 2)),
+            pts[rng.integers(0, len(pts), 2000)] + rng.normal(0, 1e-3, (2000, 2)),
+            pts[:20],
+        ]
+    )
+    bs = cadquad.BoundarySizes(pts, vals)
+    got, ref = bs(q), _exact(bs, q)
+    rel = np.abs(got / ref - 1)
+    assert rel.max() < 3e-3, rel.max()
+    assert np.quantile(rel, 0.99) < 1e-3
+    np.testing.assert_array_equal(got[-20:], vals[:20])  # a prescribed point keeps its size
+    assert got.min() >= vals.min() and got.max() <= vals.max()  # Shepard's range
+    # a constant field stays exactly constant (every weight sum gives the same mean)
+    flat = cadquad.BoundarySizes(pts, np.full(len(pts), 0.0088))
+    assert (flat(q) == 0.0088).all()
+
+
+def test_boundary_sizes_many_points_are_continuous():
+    """No step where a query crosses a lattice cell or a near radius (inside the box)."""
+    rng = np.random.default_rng(8)
+    g, pts = _plate_points()
+    vals = 0.004 + 0.036 * rng.random(len(pts))
+    t = np.linspace(0.0, 1.0, 50_001)
+    # a line through the plate, across both holes and close to the outline
+    q = np.column_stack([0.01 + 1.98 * t, 0.02 + 0.96 * t])
+    bs = cadquad.BoundarySizes(pts, vals)
+    got, ref = bs(q), _exact(bs, q)
+    assert bs._levels is not None and bs._levels.inside(q[:, 0], q[:, 1]).all()
+    # the steps between neighbours are those of the exact field, up to its error
+    jump = np.abs(np.diff(got)) - np.abs(np.diff(ref))
+    assert jump.max() < 1e-3 * vals.max() * 0.1, jump.max()
+
+
+def test_boundary_sizes_outside_the_lattices_are_exact():
+    rng = np.random.default_rng(9)
+    _, pts = _plate_points()
+    vals = 0.004 + 0.036 * rng.random(len(pts))
+    bs = cadquad.BoundarySizes(pts, vals)
+    q = np.concatenate([rng.uniform(-3, 5, (3000, 2)), rng.uniform(0, 1, (10, 2))])
+    out = ~bs._multilevel(None).inside(q[:, 0], q[:, 1])
+    assert out.sum() > 2000
+    np.testing.assert_array_equal(bs(q)[out], _exact(bs, q[out]))
+
+
+def test_boundary_sizes_many_points_mesh_as_the_exact_field(monkeypatch):
+    """The benchmark plate graded by sizes at its 1,444 vertices: the same mesh, nearly."""
+    import cadquad._sizes as sizes
+
+    g, pts = _plate_points()
+    vals = 0.012 + 0.03 * (pts[:, 0] / 2.0) ** 2
+    approx = cadquad.mesh(g, size=cadquad.BoundarySizes(pts, vals))
+    monkeypatch.setattr(sizes, "EXACT_MAX", 10**9)  # every prescribed point, every time
+    exact = cadquad.mesh(g, size=cadquad.BoundarySizes(pts, vals))
+    qa, qe = approx.quality(), exact.quality()
+    assert abs(approx.n_quads - exact.n_quads) <= 0.01 * exact.n_quads
+    assert qa.sj_min >= qe.sj_min - 0.05
+    assert qa.irregular_fraction <= qe.irregular_fraction + 0.01
+    assert abs(qa.size_in_range - qe.size_in_range) <= 0.02
 
 
 def test_boundary_sizes_without_points_is_refused():

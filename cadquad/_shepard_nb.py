@@ -1,0 +1,169 @@
+"""numba transcriptions of ``_shepard``'s loops (same operations in the same order)."""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from ._shepard import HIT2
+
+
+@nb.njit(cache=True)
+def _kernel(d2, inv_r2):
+    """Reference: ``_shepard._kernel`` (``inv_r2 == 0``: the exact ``1 / d²``)."""
+    if inv_r2 > 0.0:
+        u = d2 * inv_r2
+        if u < 1.0:
+            t = 1.0 - u
+            return inv_r2 * (1.0 + t * (1.0 + t * (1.0 + t)))
+        return 1.0 / d2
+    return 1.0 / max(d2, HIT2)
+
+
+@nb.njit(cache=True)
+def shepard_sums(qx, qy, px, py, qd, qn, inv_r2):
+    """Reference: ``_shepard.direct_sums``."""
+    n = qx.shape[0]
+    D = np.empty(n)
+    N = np.empty(n)
+    for i in range(n):
+        d = 0.0
+        m = 0.0
+        for k in range(px.shape[0]):
+            dx = qx[i] - px[k]
+            dy = qy[i] - py[k]
+            w = _kernel(dx * dx + dy * dy, inv_r2)
+            d += w * qd[k]
+            m += w * qn[k]
+        D[i] = d
+        N[i] = m
+    return D, N
+
+
+@nb.njit(cache=True)
+def _weights(t, w):
+    w[0] = -t * (t - 1.0) * (t - 2.0) / 6.0
+    w[1] = (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0
+    w[2] = -(t + 1.0) * t * (t - 2.0) / 2.0
+    w[3] = (t + 1.0) * t * (t - 1.0) / 6.0
+
+
+@nb.njit(cache=True)
+def _interp(x, y, x0, y0, eta, FD, FN, wx, wy):
+    """Reference: ``_shepard.interpolated`` at one point."""
+    nx, ny = FD.shape
+    fx = (x - x0) / eta
+    fy = (y - y0) / eta
+    i = min(max(int(np.floor(fx)), 1), nx - 3)
+    j = min(max(int(np.floor(fy)), 1), ny - 3)
+    _weights(fx - i, wx)
+    _weights(fy - j, wy)
+    d = 0.0
+    m = 0.0
+    for a in range(4):
+        for b in range(4):
+            c = wx[a] * wy[b]
+            d = d + c * FD[i - 1 + a, j - 1 + b]
+            m = m + c * FN[i - 1 + a, j - 1 + b]
+    return d, m
+
+
+@nb.njit(cache=True)
+def shepard_charges(px, py, s, x0, y0, eta, nx, ny):
+    """Reference: ``_shepard.charges``."""
+    QD = np.zeros(nx * ny)
+    QN = np.zeros(nx * ny)
+    touched = np.zeros(nx * ny, dtype=np.bool_)
+    wx = np.empty(4)
+    wy = np.empty(4)
+    for k in range(px.shape[0]):
+        fx = (px[k] - x0) / eta
+        fy = (py[k] - y0) / eta
+        i = min(max(int(np.floor(fx)), 1), nx - 3)
+        j = min(max(int(np.floor(fy)), 1), ny - 3)
+        _weights(fx - i, wx)
+        _weights(fy - j, wy)
+        for a in range(4):
+            for b in range(4):
+                c = wx[a] * wy[b]
+                n = (i - 1 + a) * ny + (j - 1 + b)
+                QD[n] += c
+                QN[n] += c * s[k]
+                touched[n] = True
+    idx = np.flatnonzero(touched)
+    cx = x0 + eta * (idx // ny)
+    cy = y0 + eta * (idx % ny)
+    return cx, cy, QD[idx], QN[idx]
+
+
+@nb.njit(cache=True)
+def shepard_refine(
+    x0, y0, eta, FD, FN, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach
+):
+    """Reference: ``_shepard.refined`` (the finer lattice: coarse interpolated, near part)."""
+    aD = np.zeros((nx, ny))
+    aN = np.zeros((nx, ny))
+    for k in range(px.shape[0]):
+        ic = int(np.floor((px[k] - fx0) / feta))
+        jc = int(np.floor((py[k] - fy0) / feta))
+        for i in range(max(ic - reach, 0), min(ic + reach + 2, nx)):
+            for j in range(max(jc - reach, 0), min(jc + reach + 2, ny)):
+                dx = (fx0 + feta * i) - px[k]
+                dy = (fy0 + feta * j) - py[k]
+                d2 = dx * dx + dy * dy
+                if d2 < r2c:
+                    w = _kernel(d2, inv_f) - _kernel(d2, inv_c)
+                    aD[i, j] += w * qd[k]
+                    aN[i, j] += w * qn[k]
+    D = np.empty((nx, ny))
+    N = np.empty((nx, ny))
+    wx = np.empty(4)
+    wy = np.empty(4)
+    for i in range(nx):
+        for j in range(ny):
+            d, m = _interp(fx0 + feta * i, fy0 + feta * j, x0, y0, eta, FD, FN, wx, wy)
+            D[i, j] = d + aD[i, j]
+            N[i, j] = m + aN[i, j]
+    return D, N
+
+
+@nb.njit(cache=True)
+def shepard_level(
+    qx, qy, x0, y0, eta, FD, FN, cx0, cy0, cell, nc0, nc1, start, order, px, py, s, inv_c, r2c
+):
+    """Reference: ``_shepard.level_sums`` (lattice interpolated plus the exact near part)."""
+    n = qx.shape[0]
+    D = np.empty(n)
+    N = np.empty(n)
+    H = np.empty(n)
+    HS = np.empty(n)
+    wx = np.empty(4)
+    wy = np.empty(4)
+    for q in range(n):
+        d, m = _interp(qx[q], qy[q], x0, y0, eta, FD, FN, wx, wy)
+        ci = int(np.floor((qx[q] - cx0) / cell))
+        cj = int(np.floor((qy[q] - cy0) / cell))
+        dn = 0.0
+        mn = 0.0
+        hit = 0.0
+        hs = 0.0
+        for a in range(max(ci - 1, 0), min(ci + 2, nc0)):
+            for b in range(max(cj - 1, 0), min(cj + 2, nc1)):
+                cc = a * nc1 + b
+                for r in range(start[cc], start[cc + 1]):
+                    k = order[r]
+                    dx = qx[q] - px[k]
+                    dy = qy[q] - py[k]
+                    d2 = dx * dx + dy * dy
+                    if d2 < r2c:
+                        w = _kernel(d2, 0.0) - _kernel(d2, inv_c)
+                        dn += w
+                        mn += w * s[k]
+                        if d2 < HIT2:
+                            hit += 1.0
+                            hs += s[k]
+        D[q] = d + dn
+        N[q] = m + mn
+        H[q] = hit
+        HS[q] = hs
+    return D, N, H, HS
