@@ -125,9 +125,12 @@ def _weights(t: np.ndarray):
     )
 
 
-def interpolated(qx, qy, x0, y0, eta, FD, FN):
-    """``(FD, FN)``, given at ``(x0 + i eta, y0 + j eta)``, at each query (cubic, 4 x 4 nodes)."""
-    nx, ny = FD.shape
+def interpolated(qx, qy, x0, y0, eta, F):
+    """``F[..., 0]`` and ``F[..., 1]``, given at ``(x0 + i eta, y0 + j eta)``, at each query.
+
+    Cubic Lagrange interpolation on the 4 x 4 nodes around the query.
+    """
+    nx, ny = F.shape[0], F.shape[1]
     fx = (qx - x0) / eta
     fy = (qy - y0) / eta
     i = np.minimum(np.maximum(np.floor(fx).astype(np.int64), 1), nx - 3)
@@ -139,8 +142,8 @@ def interpolated(qx, qy, x0, y0, eta, FD, FN):
     for a in range(4):
         for b in range(4):
             c = wx[a] * wy[b]
-            D = D + c * FD[i - 1 + a, j - 1 + b]
-            N = N + c * FN[i - 1 + a, j - 1 + b]
+            D = D + c * F[i - 1 + a, j - 1 + b, 0]
+            N = N + c * F[i - 1 + a, j - 1 + b, 1]
     return D, N
 
 
@@ -173,7 +176,7 @@ def _spread(px, py, s, x0, y0, eta, nx, ny):
     return QD, QN, np.bincount(n.ravel(), minlength=nx * ny) > 0
 
 
-def refined(x0, y0, eta, FD, FN, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach):
+def refined(x0, y0, eta, F, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach):
     """The finer lattice ``(fx0 + i feta, fy0 + j feta)``, ``nx`` x ``ny``, of the kernel ``inv_f``.
 
     The coarse lattice (kernel ``inv_c``) interpolated, plus ``Σ (g_f - g_c)``
@@ -202,20 +205,21 @@ def refined(x0, y0, eta, FD, FN, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, 
     aD = np.bincount(node, weights=w * qd[k], minlength=nx * ny)
     aN = np.bincount(node, weights=w * qn[k], minlength=nx * ny)
     gx, gy = np.meshgrid(fx0 + feta * np.arange(nx), fy0 + feta * np.arange(ny), indexing="ij")
-    D, N = interpolated(gx.ravel(), gy.ravel(), x0, y0, eta, FD, FN)
-    return (D + aD).reshape(nx, ny), (N + aN).reshape(nx, ny)
+    D, N = interpolated(gx.ravel(), gy.ravel(), x0, y0, eta, F)
+    return np.stack([D + aD, N + aN], axis=1).reshape(nx, ny, 2)
 
 
-def level_sums(qx, qy, x0, y0, eta, FD, FN, cx0, cy0, cell, nc0, nc1, start, order, px, py, s,
-               inv_c, r2c):  # fmt: skip
+def level_sums(qx, qy, x0, y0, eta, F, cx0, cy0, cell, nc0, nc1, start, P, inv_c, r2c):
     """The exact sums at each query: the finest lattice interpolated plus the near part.
 
-    ``(FD, FN)`` hold the kernel ``inv_c``'s sums at ``(x0 + i eta, y0 + j eta)``;
+    ``F`` holds the kernel ``inv_c``'s sums at ``(x0 + i eta, y0 + j eta)``;
     the near part ``Σ (1 / d² - g_c)`` runs over the points within ``sqrt(r2c)``,
-    found in the 3 x 3 cells (of size ``cell``, CSR ``start``/``order``) around
-    the query, cells in row order. Returns ``(D, N, hits, sum of sizes hit)``.
+    found in the 3 x 3 cells (of size ``cell``) around the query, cells in row
+    order; ``P`` holds ``(x, y, s)`` of the points sorted by cell, cell ``c``'s
+    from ``start[c]`` to ``start[c + 1]`` (contiguous: the kernel reads them in
+    a row). Returns ``(D, N, hits, sum of sizes hit)``.
     """
-    D, N = interpolated(qx, qy, x0, y0, eta, FD, FN)
+    D, N = interpolated(qx, qy, x0, y0, eta, F)
     ci = np.floor((qx - cx0) / cell).astype(np.int64)
     cj = np.floor((qy - cy0) / cell).astype(np.int64)
     qs, ks = [], []
@@ -226,8 +230,9 @@ def level_sums(qx, qy, x0, y0, eta, FD, FN, cx0, cy0, cell, nc0, nc1, start, ord
             cc = a[ok] * nc1 + b[ok]
             lo, cnt = start[cc], start[cc + 1] - start[cc]
             qs.append(np.repeat(ok, cnt))
-            ks.append(order[np.repeat(lo - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum())])
+            ks.append(np.repeat(lo - np.cumsum(cnt) + cnt, cnt) + np.arange(cnt.sum()))
     qi, k = np.concatenate(qs), np.concatenate(ks)
+    px, py, s = P[:, 0], P[:, 1], P[:, 2]
     dx = qx[qi] - px[k]
     dy = qy[qi] - py[k]
     d2 = dx * dx + dy * dy
@@ -287,18 +292,21 @@ class ShepardLevels:
                 break
             eta *= STEP
         self.cells = _Cells(self.px, self.py, *self.lo, RATIO * self.eta[0], span)
+        self.by_cell = np.ascontiguousarray(
+            np.column_stack([self.px, self.py, self.s])[self.cells.order]
+        )
         k = kernels if kernels is not None else _Reference
         top = len(self.eta) - 1
         self.lattices = [None] * len(self.eta)
         R = RATIO * self.eta[top]
         gx, gy = self._nodes(top)
         D, N = k.shepard_sums(gx, gy, *self._sources(k, top), 1.0 / (R * R))
-        self.lattices[top] = (D.reshape(self.shape[top]), N.reshape(self.shape[top]))
+        self.lattices[top] = np.stack([D, N], axis=1).reshape(*self.shape[top], 2)
         for lev in range(top - 1, -1, -1):
             eta, (nx, ny) = self.eta[lev], self.shape[lev]
             R, Rc = RATIO * eta, RATIO * self.eta[lev + 1]
             self.lattices[lev] = k.shepard_refine(
-                *self._origin(lev + 1), self.eta[lev + 1], *self.lattices[lev + 1],
+                *self._origin(lev + 1), self.eta[lev + 1], self.lattices[lev + 1],
                 *self._origin(lev), eta, nx, ny, *self._sources(k, lev),
                 1.0 / (R * R), 1.0 / (Rc * Rc), Rc * Rc, int(math.ceil(Rc / eta)),
             )  # fmt: skip
@@ -345,9 +353,8 @@ class ShepardLevels:
         R = RATIO * self.eta[0]
         c = self.cells
         D, N, H, HS = k.shepard_level(
-            qx, qy, *self._origin(0), self.eta[0], *self.lattices[0],
-            c.x0, c.y0, c.cell, c.n0, c.n1, c.start, c.order,
-            self.px, self.py, self.s, 1.0 / (R * R), R * R,
+            qx, qy, *self._origin(0), self.eta[0], self.lattices[0],
+            c.x0, c.y0, c.cell, c.n0, c.n1, c.start, self.by_cell, 1.0 / (R * R), R * R,
         )  # fmt: skip
         out = np.minimum(np.maximum(N / D, self.smin), self.smax)
         on = H > 0

@@ -49,9 +49,9 @@ def _weights(t, w):
 
 
 @nb.njit(cache=True)
-def _interp(x, y, x0, y0, eta, FD, FN, wx, wy):
+def _interp(x, y, x0, y0, eta, F, wx, wy):
     """Reference: ``_shepard.interpolated`` at one point."""
-    nx, ny = FD.shape
+    nx, ny = F.shape[0], F.shape[1]
     fx = (x - x0) / eta
     fy = (y - y0) / eta
     i = min(max(int(np.floor(fx)), 1), nx - 3)
@@ -63,8 +63,8 @@ def _interp(x, y, x0, y0, eta, FD, FN, wx, wy):
     for a in range(4):
         for b in range(4):
             c = wx[a] * wy[b]
-            d = d + c * FD[i - 1 + a, j - 1 + b]
-            m = m + c * FN[i - 1 + a, j - 1 + b]
+            d = d + c * F[i - 1 + a, j - 1 + b, 0]
+            m = m + c * F[i - 1 + a, j - 1 + b, 1]
     return d, m
 
 
@@ -98,7 +98,7 @@ def shepard_charges(px, py, s, x0, y0, eta, nx, ny):
 
 @nb.njit(cache=True)
 def shepard_refine(
-    x0, y0, eta, FD, FN, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach
+    x0, y0, eta, F, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach
 ):
     """Reference: ``_shepard.refined`` (the finer lattice: coarse interpolated, near part)."""
     aD = np.zeros((nx, ny))
@@ -115,22 +115,19 @@ def shepard_refine(
                     w = _kernel(d2, inv_f) - _kernel(d2, inv_c)
                     aD[i, j] += w * qd[k]
                     aN[i, j] += w * qn[k]
-    D = np.empty((nx, ny))
-    N = np.empty((nx, ny))
+    out = np.empty((nx, ny, 2))
     wx = np.empty(4)
     wy = np.empty(4)
     for i in range(nx):
         for j in range(ny):
-            d, m = _interp(fx0 + feta * i, fy0 + feta * j, x0, y0, eta, FD, FN, wx, wy)
-            D[i, j] = d + aD[i, j]
-            N[i, j] = m + aN[i, j]
-    return D, N
+            d, m = _interp(fx0 + feta * i, fy0 + feta * j, x0, y0, eta, F, wx, wy)
+            out[i, j, 0] = d + aD[i, j]
+            out[i, j, 1] = m + aN[i, j]
+    return out
 
 
 @nb.njit(cache=True)
-def shepard_level(
-    qx, qy, x0, y0, eta, FD, FN, cx0, cy0, cell, nc0, nc1, start, order, px, py, s, inv_c, r2c
-):
+def shepard_level(qx, qy, x0, y0, eta, F, cx0, cy0, cell, nc0, nc1, start, P, inv_c, r2c):
     """Reference: ``_shepard.level_sums`` (lattice interpolated plus the exact near part)."""
     n = qx.shape[0]
     D = np.empty(n)
@@ -140,7 +137,7 @@ def shepard_level(
     wx = np.empty(4)
     wy = np.empty(4)
     for q in range(n):
-        d, m = _interp(qx[q], qy[q], x0, y0, eta, FD, FN, wx, wy)
+        d, m = _interp(qx[q], qy[q], x0, y0, eta, F, wx, wy)
         ci = int(np.floor((qx[q] - cx0) / cell))
         cj = int(np.floor((qy[q] - cy0) / cell))
         dn = 0.0
@@ -150,18 +147,17 @@ def shepard_level(
         for a in range(max(ci - 1, 0), min(ci + 2, nc0)):
             for b in range(max(cj - 1, 0), min(cj + 2, nc1)):
                 cc = a * nc1 + b
-                for r in range(start[cc], start[cc + 1]):
-                    k = order[r]
-                    dx = qx[q] - px[k]
-                    dy = qy[q] - py[k]
+                for k in range(start[cc], start[cc + 1]):
+                    dx = qx[q] - P[k, 0]
+                    dy = qy[q] - P[k, 1]
                     d2 = dx * dx + dy * dy
                     if d2 < r2c:
                         w = _kernel(d2, 0.0) - _kernel(d2, inv_c)
                         dn += w
-                        mn += w * s[k]
+                        mn += w * P[k, 2]
                         if d2 < HIT2:
                             hit += 1.0
-                            hs += s[k]
+                            hs += P[k, 2]
         D[q] = d + dn
         N[q] = m + mn
         H[q] = hit

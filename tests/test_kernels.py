@@ -331,9 +331,8 @@ def test_boundary_sizes_multilevel_kernels_match_reference(n):
     ref = _shepard.ShepardLevels(pts, vals, None)
     fast = _shepard.ShepardLevels(pts, vals, _shepard_nb)
     assert len(ref.lattices) > 2
-    for (d0, n0), (d1, n1) in zip(ref.lattices, fast.lattices):
-        np.testing.assert_array_equal(d0, d1)
-        np.testing.assert_array_equal(n0, n1)
+    for a, b in zip(ref.lattices, fast.lattices):
+        np.testing.assert_array_equal(a, b)
     q = np.concatenate([rng.uniform(-1.1, 1.1, (5000, 2)), pts[:30], pts[:30] + 1e-13])
     q = q[ref.inside(q[:, 0], q[:, 1])]
     qx, qy = np.ascontiguousarray(q[:, 0]), np.ascontiguousarray(q[:, 1])
