@@ -84,6 +84,7 @@ NEAR = 32.0
 PAD = 0.1
 #: below this squared distance a query is at the prescribed point (as the exact sum)
 HIT2 = 1e-24
+SIXTH = 1.0 / 6.0
 
 
 def _kernel(d2: np.ndarray, inv_r2: float) -> np.ndarray:
@@ -118,10 +119,10 @@ def direct_sums(qx, qy, px, py, qd, qn, inv_r2):
 def _weights(t: np.ndarray):
     """Cubic Lagrange weights of the nodes -1, 0, 1, 2 at ``t`` in [0, 1]."""
     return (
-        -t * (t - 1.0) * (t - 2.0) / 6.0,
-        (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0,
-        -(t + 1.0) * t * (t - 2.0) / 2.0,
-        (t + 1.0) * t * (t - 1.0) / 6.0,
+        -t * (t - 1.0) * (t - 2.0) * SIXTH,
+        (t + 1.0) * (t - 1.0) * (t - 2.0) * 0.5,
+        -(t + 1.0) * t * (t - 2.0) * 0.5,
+        (t + 1.0) * t * (t - 1.0) * SIXTH,
     )
 
 
@@ -131,19 +132,25 @@ def interpolated(qx, qy, x0, y0, eta, F):
     Cubic Lagrange interpolation on the 4 x 4 nodes around the query.
     """
     nx, ny = F.shape[0], F.shape[1]
-    fx = (qx - x0) / eta
-    fy = (qy - y0) / eta
+    inv = 1.0 / eta  # multiplications, as the kernel (a division is slower)
+    fx = (qx - x0) * inv
+    fy = (qy - y0) * inv
     i = np.minimum(np.maximum(np.floor(fx).astype(np.int64), 1), nx - 3)
     j = np.minimum(np.maximum(np.floor(fy).astype(np.int64), 1), ny - 3)
     wx = _weights(fx - i)
-    wy = _weights(fy - j)
+    w0, w1, w2, w3 = _weights(fy - j)
     D = np.zeros(len(qx))
     N = np.zeros(len(qx))
-    for a in range(4):
-        for b in range(4):
-            c = wx[a] * wy[b]
-            D = D + c * F[i - 1 + a, j - 1 + b, 0]
-            N = N + c * F[i - 1 + a, j - 1 + b, 1]
+    for a in range(4):  # each row along y first: four short sums, not one long one
+        ia = i - 1 + a
+        rd = ((w0 * F[ia, j - 1, 0] + w1 * F[ia, j, 0]) + w2 * F[ia, j + 1, 0]) + w3 * F[
+            ia, j + 2, 0
+        ]
+        rm = ((w0 * F[ia, j - 1, 1] + w1 * F[ia, j, 1]) + w2 * F[ia, j + 1, 1]) + w3 * F[
+            ia, j + 2, 1
+        ]
+        D = D + wx[a] * rd
+        N = N + wx[a] * rm
     return D, N
 
 
@@ -162,8 +169,9 @@ def charges(px, py, s, x0, y0, eta, nx, ny):
 
 
 def _spread(px, py, s, x0, y0, eta, nx, ny):
-    fx = (px - x0) / eta
-    fy = (py - y0) / eta
+    inv = 1.0 / eta
+    fx = (px - x0) * inv
+    fy = (py - y0) * inv
     i = np.minimum(np.maximum(np.floor(fx).astype(np.int64), 1), nx - 3)
     j = np.minimum(np.maximum(np.floor(fy).astype(np.int64), 1), ny - 3)
     wx = _weights(fx - i)
@@ -185,8 +193,9 @@ def refined(x0, y0, eta, F, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c
     the nodes of its box ``± reach``.
     """
     K = len(px)
-    ic = np.floor((px - fx0) / feta).astype(np.int64)
-    jc = np.floor((py - fy0) / feta).astype(np.int64)
+    finv = 1.0 / feta
+    ic = np.floor((px - fx0) * finv).astype(np.int64)
+    jc = np.floor((py - fy0) * finv).astype(np.int64)
     off = np.arange(-reach, reach + 2)
     di = np.repeat(off, len(off))
     dj = np.tile(off, len(off))
@@ -220,8 +229,9 @@ def level_sums(qx, qy, x0, y0, eta, F, cx0, cy0, cell, nc0, nc1, start, P, inv_c
     a row). Returns ``(D, N, hits, sum of sizes hit)``.
     """
     D, N = interpolated(qx, qy, x0, y0, eta, F)
-    ci = np.floor((qx - cx0) / cell).astype(np.int64)
-    cj = np.floor((qy - cy0) / cell).astype(np.int64)
+    cinv = 1.0 / cell
+    ci = np.floor((qx - cx0) * cinv).astype(np.int64)
+    cj = np.floor((qy - cy0) * cinv).astype(np.int64)
     qs, ks = [], []
     for da in (-1, 0, 1):  # the kernel's cell order, so each query sums in its order
         for db in (-1, 0, 1):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from ._shepard import HIT2
+from ._shepard import HIT2, SIXTH
 
 
 @nb.njit(cache=True)
@@ -41,30 +41,34 @@ def shepard_sums(qx, qy, px, py, qd, qn, inv_r2):
 
 
 @nb.njit(cache=True)
-def _weights(t, w):
-    w[0] = -t * (t - 1.0) * (t - 2.0) / 6.0
-    w[1] = (t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0
-    w[2] = -(t + 1.0) * t * (t - 2.0) / 2.0
-    w[3] = (t + 1.0) * t * (t - 1.0) / 6.0
+def _weights(t):
+    return (
+        -t * (t - 1.0) * (t - 2.0) * SIXTH,
+        (t + 1.0) * (t - 1.0) * (t - 2.0) * 0.5,
+        -(t + 1.0) * t * (t - 2.0) * 0.5,
+        (t + 1.0) * t * (t - 1.0) * SIXTH,
+    )
 
 
 @nb.njit(cache=True)
-def _interp(x, y, x0, y0, eta, F, wx, wy):
-    """Reference: ``_shepard.interpolated`` at one point."""
+def _interp(x, y, x0, y0, inv, F):
+    """Reference: ``_shepard.interpolated`` at one point (``inv = 1 / eta``)."""
     nx, ny = F.shape[0], F.shape[1]
-    fx = (x - x0) / eta
-    fy = (y - y0) / eta
+    fx = (x - x0) * inv
+    fy = (y - y0) * inv
     i = min(max(int(np.floor(fx)), 1), nx - 3)
     j = min(max(int(np.floor(fy)), 1), ny - 3)
-    _weights(fx - i, wx)
-    _weights(fy - j, wy)
+    wx0, wx1, wx2, wx3 = _weights(fx - i)
+    wy0, wy1, wy2, wy3 = _weights(fy - j)
     d = 0.0
     m = 0.0
     for a in range(4):
-        for b in range(4):
-            c = wx[a] * wy[b]
-            d = d + c * F[i - 1 + a, j - 1 + b, 0]
-            m = m + c * F[i - 1 + a, j - 1 + b, 1]
+        r = F[i - 1 + a]
+        rd = ((wy0 * r[j - 1, 0] + wy1 * r[j, 0]) + wy2 * r[j + 1, 0]) + wy3 * r[j + 2, 0]
+        rm = ((wy0 * r[j - 1, 1] + wy1 * r[j, 1]) + wy2 * r[j + 1, 1]) + wy3 * r[j + 2, 1]
+        c = wx0 if a == 0 else (wx1 if a == 1 else (wx2 if a == 2 else wx3))
+        d = d + c * rd
+        m = m + c * rm
     return d, m
 
 
@@ -74,15 +78,14 @@ def shepard_charges(px, py, s, x0, y0, eta, nx, ny):
     QD = np.zeros(nx * ny)
     QN = np.zeros(nx * ny)
     touched = np.zeros(nx * ny, dtype=np.bool_)
-    wx = np.empty(4)
-    wy = np.empty(4)
+    inv = 1.0 / eta
     for k in range(px.shape[0]):
-        fx = (px[k] - x0) / eta
-        fy = (py[k] - y0) / eta
+        fx = (px[k] - x0) * inv
+        fy = (py[k] - y0) * inv
         i = min(max(int(np.floor(fx)), 1), nx - 3)
         j = min(max(int(np.floor(fy)), 1), ny - 3)
-        _weights(fx - i, wx)
-        _weights(fy - j, wy)
+        wx = _weights(fx - i)
+        wy = _weights(fy - j)
         for a in range(4):
             for b in range(4):
                 c = wx[a] * wy[b]
@@ -103,9 +106,10 @@ def shepard_refine(
     """Reference: ``_shepard.refined`` (the finer lattice: coarse interpolated, near part)."""
     aD = np.zeros((nx, ny))
     aN = np.zeros((nx, ny))
+    finv = 1.0 / feta
     for k in range(px.shape[0]):
-        ic = int(np.floor((px[k] - fx0) / feta))
-        jc = int(np.floor((py[k] - fy0) / feta))
+        ic = int(np.floor((px[k] - fx0) * finv))
+        jc = int(np.floor((py[k] - fy0) * finv))
         for i in range(max(ic - reach, 0), min(ic + reach + 2, nx)):
             for j in range(max(jc - reach, 0), min(jc + reach + 2, ny)):
                 dx = (fx0 + feta * i) - px[k]
@@ -116,11 +120,10 @@ def shepard_refine(
                     aD[i, j] += w * qd[k]
                     aN[i, j] += w * qn[k]
     out = np.empty((nx, ny, 2))
-    wx = np.empty(4)
-    wy = np.empty(4)
+    inv = 1.0 / eta
     for i in range(nx):
         for j in range(ny):
-            d, m = _interp(fx0 + feta * i, fy0 + feta * j, x0, y0, eta, F, wx, wy)
+            d, m = _interp(fx0 + feta * i, fy0 + feta * j, x0, y0, inv, F)
             out[i, j, 0] = d + aD[i, j]
             out[i, j, 1] = m + aN[i, j]
     return out
@@ -134,12 +137,12 @@ def shepard_level(qx, qy, x0, y0, eta, F, cx0, cy0, cell, nc0, nc1, start, P, in
     N = np.empty(n)
     H = np.empty(n)
     HS = np.empty(n)
-    wx = np.empty(4)
-    wy = np.empty(4)
+    inv = 1.0 / eta
+    cinv = 1.0 / cell
     for q in range(n):
-        d, m = _interp(qx[q], qy[q], x0, y0, eta, F, wx, wy)
-        ci = int(np.floor((qx[q] - cx0) / cell))
-        cj = int(np.floor((qy[q] - cy0) / cell))
+        d, m = _interp(qx[q], qy[q], x0, y0, inv, F)
+        ci = int(np.floor((qx[q] - cx0) * cinv))
+        cj = int(np.floor((qy[q] - cy0) * cinv))
         dn = 0.0
         mn = 0.0
         hit = 0.0
