@@ -141,14 +141,11 @@ def interpolated(qx, qy, x0, y0, eta, F):
     w0, w1, w2, w3 = _weights(fy - j)
     D = np.zeros(len(qx))
     N = np.zeros(len(qx))
+    cols = j[:, None] + np.arange(-1, 3)
     for a in range(4):  # each row along y first: four short sums, not one long one
-        ia = i - 1 + a
-        rd = ((w0 * F[ia, j - 1, 0] + w1 * F[ia, j, 0]) + w2 * F[ia, j + 1, 0]) + w3 * F[
-            ia, j + 2, 0
-        ]
-        rm = ((w0 * F[ia, j - 1, 1] + w1 * F[ia, j, 1]) + w2 * F[ia, j + 1, 1]) + w3 * F[
-            ia, j + 2, 1
-        ]
+        r = F[(i - 1 + a)[:, None], cols]  # (n, 4, 2): the row's four nodes
+        rd = ((w0 * r[:, 0, 0] + w1 * r[:, 1, 0]) + w2 * r[:, 2, 0]) + w3 * r[:, 3, 0]
+        rm = ((w0 * r[:, 0, 1] + w1 * r[:, 1, 1]) + w2 * r[:, 2, 1]) + w3 * r[:, 3, 1]
         D = D + wx[a] * rd
         N = N + wx[a] * rm
     return D, N
@@ -163,12 +160,6 @@ def charges(px, py, s, x0, y0, eta, nx, ny):
     accuracy of the interpolation). Returns ``(x, y, qd, qn)`` of the nodes
     touched, in node order.
     """
-    D, N, _ = _spread(px, py, s, x0, y0, eta, nx, ny)
-    idx = np.flatnonzero(_)
-    return x0 + eta * (idx // ny), y0 + eta * (idx % ny), D[idx], N[idx]
-
-
-def _spread(px, py, s, x0, y0, eta, nx, ny):
     inv = 1.0 / eta
     fx = (px - x0) * inv
     fy = (py - y0) * inv
@@ -181,7 +172,8 @@ def _spread(px, py, s, x0, y0, eta, nx, ny):
     # bincount adds point by point, stencil in row order, as the kernel's loop
     QD = np.bincount(n.ravel(), weights=c.ravel(), minlength=nx * ny)
     QN = np.bincount(n.ravel(), weights=(c * s[:, None]).ravel(), minlength=nx * ny)
-    return QD, QN, np.bincount(n.ravel(), minlength=nx * ny) > 0
+    idx = np.flatnonzero(np.bincount(n.ravel(), minlength=nx * ny))  # the nodes touched
+    return x0 + eta * (idx // ny), y0 + eta * (idx % ny), QD[idx], QN[idx]
 
 
 def refined(x0, y0, eta, F, fx0, fy0, feta, nx, ny, px, py, qd, qn, inv_f, inv_c, r2c, reach):
