@@ -231,3 +231,17 @@ def test_boundary_sizes_many_points_mesh_as_the_exact_field(monkeypatch):
 def test_boundary_sizes_without_points_is_refused():
     with pytest.raises(cadquad.CadquadError, match="at least one point"):
         cadquad.BoundarySizes(np.zeros((0, 2)), [])
+
+
+def test_boundary_sizes_many_points_pickle_with_their_lattices():
+    """A worker process gets the field as it is (built or not) and gives the same sizes."""
+    import pickle
+
+    rng = np.random.default_rng(10)
+    _, pts = _plate_points()
+    bs = cadquad.BoundarySizes(pts, 0.004 + 0.036 * rng.random(len(pts)))
+    q = rng.uniform([0, 0], [2, 1], (500, 2))
+    fresh = pickle.loads(pickle.dumps(bs))  # not built yet: builds on its first call
+    built = bs(q)
+    np.testing.assert_array_equal(pickle.loads(pickle.dumps(bs))(q), built)
+    np.testing.assert_array_equal(fresh(q), built)
