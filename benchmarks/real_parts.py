@@ -9,7 +9,8 @@ The folder defaults to ``../shared/real-step/`` beside the repository root;
 only files directly in it are read (not subfolders). Each part gets one size,
 ``h = diagonal of its bounding box / div``.
 
-cadquad: ``cadquad.mesh(path, size=h, errors="skip", workers=N)``; the time is
+cadquad: ``cadquad.mesh(path, size=h, errors="skip", workers=N, curved=False)`` (the planar
+faces, as gmsh is given them; ``real_parts_all.py`` meshes every face); the time is
 the whole user call, reading the STEP file included. Failed faces are
 ``mesh.failed_faces``; the worst scaled Jacobian is ``cadquad.quality(mesh).sj_min``
 (signed with each face's CAD normal).
@@ -102,7 +103,7 @@ def _warm_cadquad() -> None:
 
     warm_up(gmsh=False)  # numba's kernels (a face with > 200 boundary nodes)
     if WARM_PART.is_file():
-        cadquad.mesh(str(WARM_PART), size=0.2, errors="skip")  # the OCP / STEP path
+        cadquad.mesh(str(WARM_PART), size=0.2, errors="skip", curved=False)  # the OCP / STEP path
 
 
 def _child_cadquad(spec: dict) -> dict:
@@ -114,7 +115,9 @@ def _child_cadquad(spec: dict) -> dict:
         _warm_cadquad()
     t, c = time.perf_counter(), time.process_time()
     try:
-        mesh = cadquad.mesh(spec["path"], size=spec["h"], errors="skip", workers=spec["workers"])
+        mesh = cadquad.mesh(
+            spec["path"], size=spec["h"], errors="skip", workers=spec["workers"], curved=False
+        )
     except Exception as exc:  # a whole-part failure is a result, with its time
         wall = time.perf_counter() - t
         return {
