@@ -116,6 +116,8 @@ class QualityReport:
     order: int = 1
     jacobian_ratio_min: float = float("nan")
     jacobian_ratio_mean: float = float("nan")
+    warp_max: float = 0.0  # degrees (0 for flat quads; see cadquad._shell.warp_angle)
+    warp_mean: float = 0.0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -145,6 +147,7 @@ class QualityReport:
                 f"Jacobian ratio min / mean (order {self.order})",
                 f"{self.jacobian_ratio_min:.3f} / {self.jacobian_ratio_mean:.3f}",
             ),
+            ("warp angle max / mean (deg)", f"{self.warp_max:.1f} / {self.warp_mean:.1f}"),
         ]
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"{a:<{w}}  {b}" for a, b in rows)
@@ -180,6 +183,9 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
     if not len(quads):
         raise ValueError("quality() of a mesh without quads")
     eq = element_quality(P, quads, normals)
+    from ._shell import warp_angle
+
+    warp = warp_angle(P, quads)
     sj = eq["scaled_jacobian"]
     edges, counts = unique_edges(quads)
     used = np.unique(quads)
@@ -223,5 +229,7 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
         order=mesh.order,
         jacobian_ratio_min=float(ratio.min()),
         jacobian_ratio_mean=float(ratio.mean()),
+        warp_max=float(warp.max()),
+        warp_mean=float(warp.mean()),
         **ratio_stats,
     )

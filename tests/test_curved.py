@@ -367,3 +367,18 @@ def test_random_primitives_give_valid_closed_shells(seed):
         free, twice, vol = _shell(m)
         assert free == 0 and twice == 0 and vol > 0
         assert cadquad.quality(m).inverted == 0
+
+
+def test_warp_angle_is_reported_per_quad_and_in_the_quality_table():
+    cq = pytest.importorskip("cadquery")
+    from cadquad._export._cells import cell_quality
+
+    flat = cadquad.mesh(cq.Workplane().box(2, 2, 1), size=0.25)
+    assert cadquad.quality(flat).warp_max < 1e-9  # planar faces: flat quads
+    # a free (unstructured) mesh on a sphere cap has warped quads
+    m = cadquad.mesh(cq.Workplane().sphere(1).split(keepTop=True), size=0.3)
+    q = cadquad.quality(m)
+    warp = cell_quality(m)["warp_angle"]
+    assert len(warp) == m.n_quads and np.isclose(warp.max(), q.warp_max)
+    assert 0 < q.warp_max < 45
+    assert "warp angle max" in str(q)

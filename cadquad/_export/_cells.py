@@ -103,6 +103,9 @@ def cell_quality(mesh) -> dict[str, np.ndarray]:
     size_ratio
         Mean edge length over the mean requested size ``node_sizes`` at the
         quad's nodes (NaN where the sizes are unknown); see :func:`size_ratio`.
+    warp_angle
+        Degrees between the normals of the two triangles of a diagonal split,
+        the larger of the two splits (``cadquad._shell.warp_angle``).
     """
     pts = np.asarray(mesh.points, dtype=np.float64)
     quads = np.asarray(mesh.quads, dtype=np.int64)
@@ -124,6 +127,10 @@ def cell_quality(mesh) -> dict[str, np.ndarray]:
     else:
         out = _own_quality(mesh)
     out["size_ratio"] = size_ratio(mesh)
+    from .._shell import warp_angle
+
+    # degrees; 0 for a flat quad (every quad of a planar face), what S4 shells are judged by
+    out["warp_angle"] = warp_angle(pts, quads) if len(quads) else np.zeros(0)
     return out
 
 
