@@ -88,6 +88,14 @@ def timed_cpu(fn, *args, **kwargs):
     return out, time.perf_counter() - t, time.process_time() - c
 
 
+def child_reply(mark: str, fns: dict, kind: str, spec: dict) -> int:
+    """In a child of :func:`run_script_child`: run ``fns[kind](spec)``, print its result line."""
+    res = fns[kind](spec)
+    sys.stdout.write("\n" + mark + json.dumps(res) + "\n")
+    sys.stdout.flush()
+    return 0
+
+
 def run_script_child(script: Path, mark: str, kind: str, spec: dict, timeout: float) -> dict:
     """Run ``script --child kind spec`` in a fresh process and read its result line.
 

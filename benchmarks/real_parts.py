@@ -54,7 +54,7 @@ import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import ROOT, fmt, machine_header, median, run_script_child
+from _common import ROOT, child_reply, fmt, machine_header, median, run_script_child
 
 DEFAULT_DIR = ROOT.parent / "shared" / "real-step"
 #: the small part a warm child meshes (untimed) before the timed call
@@ -270,11 +270,8 @@ def _child_gmsh(spec: dict) -> dict:
 
 
 def _child(kind: str, spec: dict) -> int:
-    fn = {"info": _child_info, "cadquad": _child_cadquad, "gmsh": _child_gmsh}[kind]
-    res = fn(spec)
-    sys.stdout.write("\n" + _MARK + json.dumps(res) + "\n")
-    sys.stdout.flush()
-    return 0
+    fns = {"info": _child_info, "cadquad": _child_cadquad, "gmsh": _child_gmsh}
+    return child_reply(_MARK, fns, kind, spec)
 
 
 # --------------------------------------------------------------------------------------

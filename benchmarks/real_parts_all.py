@@ -55,7 +55,7 @@ import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import HERE, fmt, machine_header, median, run_script_child
+from _common import HERE, child_reply, fmt, machine_header, median, run_script_child
 from real_parts import DEFAULT_DIR, GMSH_OPTIONS, WARM_PART, _time_cell, _warm_cadquad, parts_in
 
 EXTRA_DIR = HERE / "extra-step"
@@ -271,11 +271,8 @@ def _child_gmsh(spec: dict) -> dict:
 
 
 def _child(kind: str, spec: dict) -> int:
-    fn = {"info": _child_info, "cadquad": _child_cadquad, "gmsh": _child_gmsh}[kind]
-    res = fn(spec)
-    sys.stdout.write("\n" + _MARK + json.dumps(res) + "\n")
-    sys.stdout.flush()
-    return 0
+    fns = {"info": _child_info, "cadquad": _child_cadquad, "gmsh": _child_gmsh}
+    return child_reply(_MARK, fns, kind, spec)
 
 
 def run_child(kind: str, spec: dict, timeout: float) -> dict:
