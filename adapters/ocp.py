@@ -3,11 +3,15 @@
 Pipeline, one way::
 
     CAD object / file --as_shape--> TopoDS_Shape
-      --_Model--> faces, wires, edges, vertices with 1-based ids (TopExp.MapShapes order)
+      --_Model--> faces, wires, edges, vertices with 1-based ids (TopExp.MapShapes order);
+                 a curved face's flattening (cadquad._surface) from its surface
       --edges--> each CAD edge discretized once, by arc length against the size field
                  in model space (eq. 25, 26 of the paper via cadquad._boundary)
-      --parity--> segment counts made even on every face (cadquad._parity, a T-join)
-      --faces--> loops in each face's plane frame -> cadquad._face.mesh_face_loops
+      --parity--> segment counts made even on every face (cadquad._parity, a T-join,
+                 on the face-edge uses of cadquad._topology)
+      --faces--> loops (cadquad._topology.boundary_loops) in each face's plane frame, or
+                 a curved face's flat plane through its pcurves -> mesh_face_loops;
+                 a curved face's nodes back on its surface, checked in its tangent planes
       --assemble--> one conforming QuadMesh (shared edges share nodes)
 
 Conventions
@@ -52,6 +56,13 @@ from cadquad._parity import fix_global_parity
 from cadquad._quadmesh import FaceMesh, QuadMesh
 from cadquad._sizes import SizeFunction, as_size_function
 from cadquad._surface import SurfaceMap, flat_size
+from cadquad._topology import (
+    boundary_loops,
+    faces_using,
+    incidence,
+    minimum_segments,
+    open_wire,
+)
 from cadquad._warn import warn
 
 
@@ -846,26 +857,16 @@ class _Model:
         return _vec(BRep_Tool.Pnt_s(TopoDS.Vertex(self.vmap.FindKey(vid))))
 
 
-def _uses_edge(face: _Face, eid: int) -> bool:
-    return any(e == eid for w in face.wires for e, _ in w)
-
-
-def _use_ends(edge: _Edge, forward: bool):
-    return (edge.v_first, edge.v_last) if forward else (edge.v_last, edge.v_first)
-
-
 def _check_wires(model: _Model, face: _Face):
     """Raise GeometryError for an open wire (consecutive edges not sharing a vertex)."""
-    for w, uses in enumerate(face.wires, start=1):
-        for k, (eid, fwd) in enumerate(uses):
-            nxt_eid, nxt_fwd = uses[(k + 1) % len(uses)]
-            end = _use_ends(model.edge(eid), fwd)[1]
-            start = _use_ends(model.edge(nxt_eid), nxt_fwd)[0]
-            if end != start:
-                raise GeometryError(
-                    f"face {face.fid}: wire {w} is open (edge {eid} ends at vertex {end}, "
-                    f"the next edge {nxt_eid} starts at vertex {start})"
-                )
+    ends = {e: (model.edge(e).v_first, model.edge(e).v_last) for w in face.wires for e, _ in w}
+    why = open_wire(face.wires, ends)
+    if why is not None:
+        raise GeometryError(f"face {face.fid}: {why}")
+
+
+def _wires_of(faces: Mapping[int, _Face]) -> dict[int, list]:
+    return {f: face.wires for f, face in faces.items()}
 
 
 # --------------------------------------------------------------------------------------
@@ -1031,40 +1032,18 @@ class _SurfaceMidpoints:
             return _surface_points(shape, smap.uv(flat))
 
 
-def _minimums(model: _Model, faces: dict[int, _Face], eids) -> dict[int, int]:
-    """Smallest segment count per edge: 3 on a closed edge, and >= 3 per loop."""
-    mins = {e: (3 if model.edges[e].closed else 1) for e in eids}
-    for face in faces.values():
-        for uses in face.wires:
-            loop = [e for e, _ in uses]
-            while sum(mins[e] for e in loop) < 3:
-                longest = max(loop, key=lambda e: (model.edges[e].length / mins[e], -e))
-                mins[longest] += 1
-    return mins
-
-
 # --------------------------------------------------------------------------------------
 # faces
 # --------------------------------------------------------------------------------------
 def _face_loops(model: _Model, face: _Face):
-    """Per wire, in wire order: [global node ids, edge id per node, curve parameter per node].
-
-    Each node carries the edge use that starts at it, so a vertex node carries
-    the edge that leaves it; the closing node is not repeated.
-    """
-    loops = []
-    for uses in face.wires:
-        ids, eids, params = [], [], []
-        for eid, fwd in uses:
-            edge = model.edges[eid]
-            nodes, par = edge.nodes, edge.params
-            if not fwd:
-                nodes, par = nodes[::-1], par[::-1]
-            ids.append(nodes[:-1])
-            params.append(par[:-1])
-            eids.append(np.full(len(nodes) - 1, eid))
-        loops.append([np.concatenate(ids), np.concatenate(eids), np.concatenate(params)])
-    return loops
+    """Per wire: [global node ids, edge id per node, curve parameter per node]
+    (:func:`cadquad._topology.boundary_loops` on the edges' nodes)."""
+    eids = {e for w in face.wires for e, _ in w}
+    return boundary_loops(
+        face.wires,
+        {e: model.edges[e].nodes for e in eids},
+        {e: model.edges[e].params for e in eids},
+    )
 
 
 def _signed_area(uv):
@@ -1317,10 +1296,6 @@ def _compiled(fopt):
     return fopt if fopt.compiled is not None else replace(fopt, compiled=True)
 
 
-def _uses_any(face: _Face, eids) -> bool:
-    return any(e in eids for w in face.wires for e, _ in w)
-
-
 def _crossings(loops_uv) -> np.ndarray:
     """Where discretized loops cross or touch themselves or each other, (K, 2)."""
     import re
@@ -1493,11 +1468,7 @@ class _Discretization:
 
     # -- counts and nodes ------------------------------------------------------
     def _uses(self):
-        faces = self.model.faces
-        frow = {f: k for k, f in enumerate(faces)}
-        use_face = [frow[f.fid] for f in faces.values() for w in f.wires for _ in w]
-        use_edge = [self.col[e] for f in faces.values() for w in f.wires for e, _ in w]
-        return len(frow), use_face, use_edge
+        return incidence(_wires_of(self.model.faces), self.col)
 
     def counts(self, free=None) -> np.ndarray:
         """Segment counts with even faces; after a repair only ``free`` edges change if they can."""
@@ -1563,7 +1534,7 @@ class _Discretization:
         n = self.counts(reached)
         changed = set(reached) | {e for e in self.eids if n[self.col[e]] != old[self.col[e]]}
         self.place(n, sorted(changed))
-        self.repaired |= {f for f, face in self.model.faces.items() if _uses_any(face, changed)}
+        self.repaired |= set(faces_using(_wires_of(self.model.faces), changed))
         return changed
 
 
@@ -1748,12 +1719,16 @@ def mesh_shape(
         try:
             curves[eid] = _sample_edge(model.edges[eid], sf)
         except (GeometryError, CADError) as exc:
-            for fid in [f for f, face in model.faces.items() if _uses_edge(face, eid)]:
+            for fid in faces_using(_wires_of(model.faces), [eid]):
                 fail(fid, exc)
     if not model.faces:
         raise CADError(f"no face could be meshed: {failed}")
     eids = sorted({e for f in model.faces.values() for w in f.wires for e, _ in w})
-    mins = _minimums(model, model.faces, eids)
+    mins = minimum_segments(
+        [f.wires for f in model.faces.values()],
+        {e: model.edges[e].closed for e in eids},
+        {e: model.edges[e].length for e in eids},
+    )
     user_size = _user_size(size)
 
     # 3-4. counts, global parity and nodes; the size is first capped around CAD
@@ -1762,7 +1737,7 @@ def mesh_shape(
     disc.cap_short_edges()
 
     def edge_failed(eid, exc):
-        for fid in [f for f, face in model.faces.items() if _uses_edge(face, eid)]:
+        for fid in faces_using(_wires_of(model.faces), [eid]):
             fail(fid, exc)
 
     disc.place(disc.counts(), eids, on_error=edge_failed if errors == "skip" else None)
@@ -1885,9 +1860,7 @@ def mesh_shape(
         if not repairable:
             break
         changed = disc.repair([pending[f][1] for f in repairable])
-        todo = sorted(
-            {f for f, face in model.faces.items() if _uses_any(face, changed)} | set(repairable)
-        )
+        todo = sorted(set(faces_using(_wires_of(model.faces), changed)) | set(repairable))
     mended = sorted(f for f in ever_failed if f in results)
     if mended:
         log.warning(
