@@ -581,10 +581,6 @@ def _uv_box(face, surf):
     )
 
 
-class _NoFlattening(Exception):
-    """A curved face no flattening fits (its reason is the skip reason)."""
-
-
 def _revolved_map(face, surf, stype, degenerate: bool):
     """The flattening of a surface of revolution, or None if its u is not a plain rotation."""
     from cadquad._surface import Conformal, Unrolled
@@ -609,10 +605,7 @@ def _revolved_map(face, surf, stype, degenerate: bool):
     y_ref = q / np.linalg.norm(q)
     c, s = math.cos(u0), math.sin(u0)
     frame = (origin, c * x_ref - s * y_ref, s * x_ref + c * y_ref, z_axis)
-    try:
-        smap = (Unrolled if straight else Conformal)(kind, frame, v, rho, z, u_face)
-    except ValueError as exc:  # a face that reaches the axis at both ends (a whole sphere)
-        raise _NoFlattening(f"{kind} face that {exc}: not supported yet") from None
+    smap = (Unrolled if straight else Conformal)(kind, frame, v, rho, z, u_face)
     if degenerate and smap.layout == "strip":
         return None  # a degenerated edge off the axis: the strip would open it
     # the table is the surface only if u is a rotation of one planar meridian
@@ -685,10 +678,7 @@ def _surface_map(face):
     ends = _degenerated(face)
     smap = None
     if stype in _REVOLVED:
-        try:
-            smap = _revolved_map(face, surf, stype, bool(ends))
-        except _NoFlattening as exc:
-            return None, str(exc)
+        smap = _revolved_map(face, surf, stype, bool(ends))
     if smap is None:
         pole = _pole_side(face, ends)
         if pole is False:
