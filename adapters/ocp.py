@@ -101,7 +101,7 @@ try:
     from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
     from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
-    from OCP.GCPnts import GCPnts_AbscissaPoint, GCPnts_UniformAbscissa
+    from OCP.GCPnts import GCPnts_AbscissaPoint
     from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
     from OCP.GeomLib import GeomLib_IsPlanarSurface
     from OCP.gp import gp_Pnt, gp_Pnt2d
@@ -938,13 +938,46 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
     if edge.length <= 0:
         raise GeometryError(f"edge {edge.eid} has zero length")
 
+    def _uniform_abscissa(count, s):
+        # what GCPnts_UniformAbscissa gives, from one table of the speed |C'(u)|
+        # (cadquad._arclength): OCCT inverts the length point by point, 40-90 µs
+        # a point on a B-spline, a third of a second for an edge sampled h / 4 apart
+        from OCP.GeomAbs import GeomAbs_Shape
+        from OCP.gp import gp_Pnt, gp_Vec
+        from OCP.TColStd import TColStd_Array1OfReal
+
+        from cadquad._arclength import cumulative_length, gauss_params, invert_length
+
+        nb = curve.NbIntervals(GeomAbs_Shape.GeomAbs_CN)
+        arr = TColStd_Array1OfReal(1, nb + 1)
+        curve.Intervals(arr, GeomAbs_Shape.GeomAbs_CN)
+        inner = [arr.Value(i) for i in range(1, nb + 2)]
+        breaks = np.unique(np.clip([u1, *inner, u2], u1, u2))
+        u_nodes, u_gauss = gauss_params(breaks, max(count, 128))
+        p, v = gp_Pnt(), gp_Vec()
+
+        def speed(params):
+            out = np.empty(len(params))
+            for i, t in enumerate(params):
+                curve.D1(float(t), p, v)
+                out[i] = v.Magnitude()
+            return out
+
+        sp_nodes = speed(u_nodes)
+        s_nodes = cumulative_length(u_nodes, speed(u_gauss.ravel()).reshape(u_gauss.shape))
+        if not (np.isfinite(s_nodes[-1]) and s_nodes[-1] > 0):
+            return None
+        # the length is GCPnts_AbscissaPoint's: the two agree to the quadrature's accuracy
+        scale = edge.length / s_nodes[-1]
+        u = invert_length(u_nodes, s_nodes * scale, sp_nodes * scale, s)
+        u[0], u[-1] = u1, u2
+        return u
+
     def at(count):
         s = np.linspace(0.0, edge.length, count)
         if kind == "general":
-            ua = GCPnts_UniformAbscissa(curve, count, u1, u2, 1e-10)
-            if ua.IsDone() and ua.NbPoints() == count:
-                u = np.array([ua.Parameter(i) for i in range(1, count + 1)])
-            else:  # pragma: no cover - fall back to the parameter (not arc length)
+            u = _uniform_abscissa(count, s)
+            if u is None:  # pragma: no cover - fall back to the parameter (not arc length)
                 u = np.linspace(u1, u2, count)
                 s = np.concatenate(
                     [
