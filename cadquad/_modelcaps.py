@@ -36,6 +36,7 @@ __all__ = ["ModelCaps", "PlaneCaps"]
 
 _RATE = 0.5  # growth per unit length, as in cadquad._features
 _CHUNK = 1 << 20  # query points x caps evaluated at once
+_CELL_WORK = 1 << 16  # above this many point-cap pairs, points are binned first
 
 
 class ModelCaps:
@@ -102,13 +103,41 @@ class ModelCaps:
         centre = P.mean(0)  # distances by one product (BLAS), about a nearby centre
         P = P - centre
         p2 = (P * P).sum(1)
-        step = max(1, _CHUNK // len(keep))
-        for a in range(0, len(xyz), step):
-            q = xyz[a : a + step] - centre
+        if len(xyz) * len(keep) <= _CELL_WORK:
+            self._capped(h, xyz, slice(None), P, C, p2, centre)
+            return h
+        # many points and caps (a face's size lattice, its smoothing): a cap
+        # reaches at most (h_max - c) / rate, so bin the points in cells that
+        # wide and give each cell only the caps that reach its box; a cap left
+        # out is >= h_max there, so the minimum is that over all of them
+        reach = (self.h_max - float(C.min())) / self.rate
+        lo = xyz.min(0)
+        cell = np.floor((xyz - lo) / max(reach, 1e-300)).astype(np.int64)
+        dims = cell.max(0) + 1
+        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+        order = np.argsort(key, kind="stable")
+        cuts = np.flatnonzero(np.diff(key[order])) + 1
+        for idx in np.split(order, cuts):
+            q = xyz[idx]
+            d = np.maximum(
+                np.maximum(q.min(0) - self.points[keep], self.points[keep] - q.max(0)), 0.0
+            )
+            near = np.flatnonzero(self.rate * np.sqrt((d * d).sum(1)) < self.h_max - C)
+            if len(near):
+                self._capped(h, xyz, idx, P[near], C[near], p2[near], centre)
+        return h
+
+    def _capped(self, h, xyz, rows, P, C, p2, centre):
+        """``h[rows] = min(h[rows], min_i C_i + rate |x - centre - P_i|)``, in chunks."""
+        sub = xyz[rows]
+        out = h[rows]
+        step = max(1, _CHUNK // len(P))
+        for a in range(0, len(sub), step):
+            q = sub[a : a + step] - centre
             d2 = (q * q).sum(1)[:, None] + p2[None, :] - 2.0 * (q @ P.T)
             d = np.sqrt(np.maximum(d2, 0.0))
-            h[a : a + step] = np.minimum(h[a : a + step], (C + self.rate * d).min(1))
-        return h
+            out[a : a + step] = np.minimum(out[a : a + step], (C + self.rate * d).min(1))
+        h[rows] = out
 
 
 class _OnPlane:
