@@ -877,12 +877,23 @@ def _curve_kind(curve):
         return "line", 1.0
     if t == GeomAbs_CurveType.GeomAbs_Circle:
         return "circle", curve.Circle().Radius()
+    if (
+        t == GeomAbs_CurveType.GeomAbs_BSplineCurve
+        and curve.Degree() == 1
+        and curve.NbPoles() == 2
+        and not curve.IsRational()
+    ):
+        # a straight segment written as a B-spline (292 of the 372 edges of
+        # kicad_shield_clip): constant speed, so arc length is linear in u
+        a, b = curve.FirstParameter(), curve.LastParameter()
+        chord = np.linalg.norm(_vec(curve.Value(b)) - _vec(curve.Value(a)))
+        return "segment", float(chord) / (b - a)
     return "general", None
 
 
 def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
     """Curve parameters at arc lengths ``s_query`` (exact for lines and circles)."""
-    if kind in ("line", "circle"):
+    if kind in ("line", "circle", "segment"):
         return u1 + s_query / scale
     out = np.empty(len(s_query))
     for k, sq in enumerate(s_query):
@@ -899,9 +910,10 @@ def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
 
 
 def _points_at(curve, params, kind: str = "general") -> np.ndarray:
-    """Points of ``curve`` at ``params``: lines and circles in closed form (OCCT's
-    ``ElCLib`` formulas, vectorised: one ``Value`` call per point cost more than the
-    meshing of most small faces), other curves point by point."""
+    """Points of ``curve`` at ``params``: lines, circles and one-span degree-1
+    B-splines in closed form (OCCT's ``ElCLib`` formulas, vectorised: one ``Value``
+    call per point cost more than the meshing of most small faces), other curves
+    point by point."""
     params = np.asarray(params, dtype=np.float64)
     if kind == "line":
         line = curve.Line()
@@ -914,6 +926,10 @@ def _points_at(curve, params, kind: str = "general") -> np.ndarray:
             + (r * np.cos(params))[:, None] * _vec(pos.XDirection())
             + (r * np.sin(params))[:, None] * _vec(pos.YDirection())
         )
+    if kind == "segment":
+        a, b = curve.FirstParameter(), curve.LastParameter()
+        pa, pb = _vec(curve.Value(a)), _vec(curve.Value(b))
+        return pa + ((params - a) / (b - a))[:, None] * (pb - pa)
     pts = [curve.Value(float(u)) for u in params]
     return np.array([(p.X(), p.Y(), p.Z()) for p in pts], dtype=np.float64).reshape(-1, 3)
 
@@ -930,7 +946,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
     u1, u2 = edge.u_first, edge.u_last
     if kind == "line":
         length = u2 - u1
-    elif kind == "circle":
+    elif kind in ("circle", "segment"):
         length = scale * (u2 - u1)
     else:
         length = GCPnts_AbscissaPoint.Length_s(curve, u1, u2, 1e-10)
@@ -953,7 +969,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
         curve.Intervals(arr, GeomAbs_Shape.GeomAbs_CN)
         inner = [arr.Value(i) for i in range(1, nb + 2)]
         breaks = np.unique(np.clip([u1, *inner, u2], u1, u2))
-        u_nodes, u_gauss = gauss_params(breaks, max(count, 128))
+        u_nodes, u_gauss = gauss_params(breaks, count)
         p, v = gp_Pnt(), gp_Vec()
 
         def speed(params):
@@ -963,13 +979,20 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
                 out[i] = v.Magnitude()
             return out
 
-        sp_nodes = speed(u_nodes)
+        sp = speed(u_nodes)
+        start, end = sp[:-1].copy(), sp[1:].copy()
+        # at an inner break the speed may jump (a C0 knot): each side's own
+        at = np.flatnonzero(np.isin(u_nodes[1:-1], breaks)) + 1
+        if len(at):
+            eps = 1e-9 * (u2 - u1)
+            start[at] = speed(u_nodes[at] + eps)
+            end[at - 1] = speed(u_nodes[at] - eps)
         s_nodes = cumulative_length(u_nodes, speed(u_gauss.ravel()).reshape(u_gauss.shape))
         if not (np.isfinite(s_nodes[-1]) and s_nodes[-1] > 0):
             return None
         # the length is GCPnts_AbscissaPoint's: the two agree to the quadrature's accuracy
         scale = edge.length / s_nodes[-1]
-        u = invert_length(u_nodes, s_nodes * scale, sp_nodes * scale, s)
+        u = invert_length(u_nodes, s_nodes * scale, start * scale, end * scale, s)
         u[0], u[-1] = u1, u2
         return u
 

@@ -15,7 +15,8 @@ the adapter evaluates the speed ``|C'(u)|`` once at a table of parameters
   speed, at both ends), by safeguarded Newton iterations
   (:func:`invert_length`). The interpolant's error is of order
   ``Δu⁴ · s⁽⁴⁾``: with about one step per requested point it is far below
-  any mesh tolerance.
+  any mesh tolerance (under 3e-6 of the edge length on the B-spline edges
+  of real parts at 33 points, under 1e-8 at a few hundred).
 """
 
 from __future__ import annotations
@@ -58,22 +59,25 @@ def cumulative_length(u_nodes, speed_gauss) -> np.ndarray:
     return np.concatenate([[0.0], np.cumsum(piece)])
 
 
-def invert_length(u_nodes, s_nodes, speed_nodes, s_query) -> np.ndarray:
+def invert_length(u_nodes, s_nodes, speed_start, speed_end, s_query) -> np.ndarray:
     """Parameters at arc lengths ``s_query``: roots of the Hermite cubic of each step.
 
-    ``s_nodes`` (non-decreasing) and ``speed_nodes`` are ``s(u)`` and
-    ``s'(u)`` at ``u_nodes``. Queries outside ``[s_nodes[0], s_nodes[-1]]``
-    are clamped to the ends.
+    ``s_nodes`` (non-decreasing) is ``s(u)`` at ``u_nodes``; ``speed_start``
+    and ``speed_end`` (one per step) are ``s'(u)`` at each step's start and
+    end, taken inside the step (they differ at a break where the curve is
+    only C0, such as a kink of a degree-1 B-spline). Queries outside
+    ``[s_nodes[0], s_nodes[-1]]`` are clamped to the ends.
     """
     u_nodes = np.asarray(u_nodes, dtype=np.float64)
     s_nodes = np.asarray(s_nodes, dtype=np.float64)
-    speed = np.asarray(speed_nodes, dtype=np.float64)
+    speed_start = np.asarray(speed_start, dtype=np.float64)
+    speed_end = np.asarray(speed_end, dtype=np.float64)
     sq = np.clip(np.asarray(s_query, dtype=np.float64), s_nodes[0], s_nodes[-1])
     m = len(u_nodes) - 1
     k = np.clip(np.searchsorted(s_nodes, sq, side="right") - 1, 0, m - 1)
     du = u_nodes[k + 1] - u_nodes[k]
     s0, s1 = s_nodes[k], s_nodes[k + 1]
-    d0, d1 = speed[k] * du, speed[k + 1] * du  # slopes in the step's own t in [0, 1]
+    d0, d1 = speed_start[k] * du, speed_end[k] * du  # slopes in the step's own t in [0, 1]
     ds = s1 - s0
     with np.errstate(invalid="ignore", divide="ignore"):
         t = np.where(ds > 0, (sq - s0) / np.where(ds > 0, ds, 1.0), 0.0)
