@@ -307,12 +307,18 @@ def _pipeline(loops, nb, size, opt, compiled, lattices=None):
     )
     if opt.smooth:
         P = smooth(P, quads, fixed, h)
-    # what smoothing could not make valid is pillowed and smoothed again
+    # what smoothing could not make valid is pillowed and smoothed again, while
+    # that helps: a round that leaves as many invalid quads as it found is not
+    # repairing (on real parts such a face then failed every later round, each
+    # pillowing the whole tangle and multiplying the nodes by about 4: a face of
+    # 104 boundary nodes smoothed 42,000 nodes before it gave up)
+    before = None
     for _ in range(opt.repair_rounds):
         sj = corner_jacobians(P, quads)
         bad = np.flatnonzero((sj <= opt.min_jacobian).any(1))
-        if not len(bad) or not opt.smooth:
+        if not len(bad) or not opt.smooth or (before is not None and len(bad) >= before):
             break
+        before = len(bad)
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
         P = smooth(P, quads, fixed, h)
     if size.constant is None:
