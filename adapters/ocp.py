@@ -892,9 +892,19 @@ def _curve_kind(curve):
 
 
 def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
-    """Curve parameters at arc lengths ``s_query`` (exact for lines and circles)."""
+    """Curve parameters at arc lengths ``s_query`` (exact for lines and circles).
+
+    ``scale`` is what :func:`_sample_curve` returned: the speed of a line,
+    circle or segment, or the arc-length table of another curve's sampling
+    (:func:`cadquad._arclength.invert_length`; one ``GCPnts_AbscissaPoint``
+    per node, as without a table, cost about 75 µs a node on B-splines).
+    """
     if kind in ("line", "circle", "segment"):
         return u1 + s_query / scale
+    if scale is not None:
+        from cadquad._arclength import invert_length
+
+        return invert_length(*scale, s_query)
     out = np.empty(len(s_query))
     for k, sq in enumerate(s_query):
         i = int(np.clip(np.searchsorted(s_samples, sq) - 1, 0, len(s_samples) - 2))
@@ -991,14 +1001,18 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
         if not (np.isfinite(s_nodes[-1]) and s_nodes[-1] > 0):
             return None
         # the length is GCPnts_AbscissaPoint's: the two agree to the quadrature's accuracy
-        scale = edge.length / s_nodes[-1]
-        u = invert_length(u_nodes, s_nodes * scale, start * scale, end * scale, s)
+        k = edge.length / s_nodes[-1]
+        table["last"] = (u_nodes, s_nodes * k, start * k, end * k)
+        u = invert_length(*table["last"], s)
         u[0], u[-1] = u1, u2
         return u
+
+    table = {}  # the arc-length table of the last sampling, for _params_at
 
     def at(count):
         s = np.linspace(0.0, edge.length, count)
         if kind == "general":
+            table["last"] = None
             u = _uniform_abscissa(count, s)
             if u is None:  # pragma: no cover - fall back to the parameter (not arc length)
                 u = np.linspace(u1, u2, count)
@@ -1024,7 +1038,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
             s, u, pts, h = at(want)
     edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
     edge.nstar = float(inverse_size_integral(s, h)[-1])
-    return curve, kind, scale
+    return curve, kind, (table.get("last") if kind == "general" else scale)
 
 
 def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
