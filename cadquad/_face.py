@@ -128,6 +128,8 @@ class FaceOptions:
 
 #: how much better (in worst scaled Jacobian) a retry variant must be to be kept
 _REAL_GAIN = 0.01
+#: the repair rounds end when a round leaves at least this many invalid quads, and no fewer
+_HOPELESS = 1000
 
 
 def _check_loops(loops):
@@ -307,16 +309,19 @@ def _pipeline(loops, nb, size, opt, compiled, lattices=None):
     )
     if opt.smooth:
         P = smooth(P, quads, fixed, h)
-    # what smoothing could not make valid is pillowed and smoothed again, while
-    # that helps: a round that leaves as many invalid quads as it found is not
-    # repairing (on real parts such a face then failed every later round, each
-    # pillowing the whole tangle and multiplying the nodes by about 4: a face of
-    # 104 boundary nodes smoothed 42,000 nodes before it gave up)
+    # what smoothing could not make valid is pillowed and smoothed again; a round
+    # that left more than _HOPELESS invalid quads, and no fewer than it found,
+    # ends it: pillowing then only spreads the tangle, four times the nodes a
+    # round (a face of 104 boundary nodes smoothed 42,451 nodes before it gave
+    # up, the tea cup's worst second); small tangles keep every round, as their
+    # failures' invalid nodes are where the caller refines
     before = None
     for _ in range(opt.repair_rounds):
         sj = corner_jacobians(P, quads)
         bad = np.flatnonzero((sj <= opt.min_jacobian).any(1))
-        if not len(bad) or not opt.smooth or (before is not None and len(bad) >= before):
+        if not len(bad) or not opt.smooth:
+            break
+        if before is not None and len(bad) >= max(before, _HOPELESS):
             break
         before = len(bad)
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)

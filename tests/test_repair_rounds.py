@@ -22,7 +22,8 @@ def _square(n):
 
 
 def _run(monkeypatch, bad_after_each_smooth):
-    """Mesh a square whose quads are declared invalid ``bad_after_each_smooth[k]`` times."""
+    """Pillow rounds on a square whose first ``bad_after_each_smooth[k]`` quads are
+    declared invalid after smoothing ``k``; the repair then raises."""
     calls = {"pillow": 0, "smooth": 0}
     real_smooth = _face.smooth_points
 
@@ -33,7 +34,8 @@ def _run(monkeypatch, bad_after_each_smooth):
     def jac(P, quads):
         sj = np.full((len(quads), 4), 0.9)
         k = min(calls["smooth"], len(bad_after_each_smooth)) - 1
-        sj[: min(bad_after_each_smooth[k], len(quads)), 0] = -1.0
+        assert bad_after_each_smooth[k] <= len(quads)
+        sj[: bad_after_each_smooth[k], 0] = -1.0
         return sj
 
     def pillow(P, quads, h, fixed, bad):
@@ -43,16 +45,19 @@ def _run(monkeypatch, bad_after_each_smooth):
     monkeypatch.setattr(_face, "smooth_points", smooth)
     monkeypatch.setattr(_face, "corner_jacobians", jac)
     monkeypatch.setattr(_face, "pillow", pillow)
-    loops = [_square(6)]
+    monkeypatch.setattr(_face, "_HOPELESS", 10)  # a tangle of 10 quads is "large" here
+    loops = [_square(8)]
     opt = _face.FaceOptions(mapped=False, worst_pass=False, repair_rounds=3)
     with pytest.raises(MeshingError):
-        _face._pipeline(loops, 24, as_size_function(0.2), opt, False)
+        _face._pipeline(loops, 32, as_size_function(0.15), opt, False)
     return calls["pillow"]
 
 
-def test_a_round_that_does_not_reduce_the_invalid_quads_ends_the_repair(monkeypatch):
-    assert _run(monkeypatch, [4, 9, 20, 40]) == 1  # worse after the first round: stop
+def test_a_large_tangle_that_a_round_does_not_reduce_ends_the_repair(monkeypatch):
+    assert _run(monkeypatch, [5, 20, 30, 40]) == 1  # more, and over the limit: stop
+    assert _run(monkeypatch, [12, 12, 12, 12]) == 1  # no fewer, and over it: stop
 
 
-def test_rounds_go_on_while_they_help(monkeypatch):
-    assert _run(monkeypatch, [8, 4, 2, 1]) == 3  # better each round: all rounds
+def test_small_or_shrinking_tangles_keep_every_round(monkeypatch):
+    assert _run(monkeypatch, [2, 5, 8, 9]) == 3  # more, but under the limit: every round
+    assert _run(monkeypatch, [30, 25, 20, 15]) == 3  # over it, but fewer each round
