@@ -112,7 +112,7 @@ try:
     from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
     from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
-    from OCP.GCPnts import GCPnts_AbscissaPoint, GCPnts_UniformAbscissa
+    from OCP.GCPnts import GCPnts_AbscissaPoint
     from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
     from OCP.GeomLib import GeomLib_IsPlanarSurface
     from OCP.gp import gp_Pnt, gp_Pnt2d
@@ -868,13 +868,34 @@ def _curve_kind(curve):
         return "line", 1.0
     if t == GeomAbs_CurveType.GeomAbs_Circle:
         return "circle", curve.Circle().Radius()
+    if (
+        t == GeomAbs_CurveType.GeomAbs_BSplineCurve
+        and curve.Degree() == 1
+        and curve.NbPoles() == 2
+        and not curve.IsRational()
+    ):
+        # a straight segment written as a B-spline (292 of the 372 edges of
+        # kicad_shield_clip): constant speed, so arc length is linear in u
+        a, b = curve.FirstParameter(), curve.LastParameter()
+        chord = np.linalg.norm(_vec(curve.Value(b)) - _vec(curve.Value(a)))
+        return "segment", float(chord) / (b - a)
     return "general", None
 
 
 def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
-    """Curve parameters at arc lengths ``s_query`` (exact for lines and circles)."""
-    if kind in ("line", "circle"):
+    """Curve parameters at arc lengths ``s_query`` (exact for lines and circles).
+
+    ``scale`` is what :func:`_sample_curve` returned: the speed of a line,
+    circle or segment, or the arc-length table of another curve's sampling
+    (:func:`cadquad._arclength.invert_length`; one ``GCPnts_AbscissaPoint``
+    per node, as without a table, cost about 75 µs a node on B-splines).
+    """
+    if kind in ("line", "circle", "segment"):
         return u1 + s_query / scale
+    if scale is not None:
+        from cadquad._arclength import invert_length
+
+        return invert_length(*scale, s_query)
     out = np.empty(len(s_query))
     for k, sq in enumerate(s_query):
         i = int(np.clip(np.searchsorted(s_samples, sq) - 1, 0, len(s_samples) - 2))
@@ -890,9 +911,10 @@ def _params_at(curve, kind, scale, u1, s_samples, u_samples, s_query):
 
 
 def _points_at(curve, params, kind: str = "general") -> np.ndarray:
-    """Points of ``curve`` at ``params``: lines and circles in closed form (OCCT's
-    ``ElCLib`` formulas, vectorised: one ``Value`` call per point cost more than the
-    meshing of most small faces), other curves point by point."""
+    """Points of ``curve`` at ``params``: lines, circles and one-span degree-1
+    B-splines in closed form (OCCT's ``ElCLib`` formulas, vectorised: one ``Value``
+    call per point cost more than the meshing of most small faces), other curves
+    point by point."""
     params = np.asarray(params, dtype=np.float64)
     if kind == "line":
         line = curve.Line()
@@ -905,6 +927,10 @@ def _points_at(curve, params, kind: str = "general") -> np.ndarray:
             + (r * np.cos(params))[:, None] * _vec(pos.XDirection())
             + (r * np.sin(params))[:, None] * _vec(pos.YDirection())
         )
+    if kind == "segment":
+        a, b = curve.FirstParameter(), curve.LastParameter()
+        pa, pb = _vec(curve.Value(a)), _vec(curve.Value(b))
+        return pa + ((params - a) / (b - a))[:, None] * (pb - pa)
     pts = [curve.Value(float(u)) for u in params]
     return np.array([(p.X(), p.Y(), p.Z()) for p in pts], dtype=np.float64).reshape(-1, 3)
 
@@ -921,7 +947,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
     u1, u2 = edge.u_first, edge.u_last
     if kind == "line":
         length = u2 - u1
-    elif kind == "circle":
+    elif kind in ("circle", "segment"):
         length = scale * (u2 - u1)
     else:
         length = GCPnts_AbscissaPoint.Length_s(curve, u1, u2, 1e-10)
@@ -929,13 +955,57 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
     if edge.length <= 0:
         raise GeometryError(f"edge {edge.eid} has zero length")
 
+    def _uniform_abscissa(count, s):
+        # what GCPnts_UniformAbscissa gives, from one table of the speed |C'(u)|
+        # (cadquad._arclength): OCCT inverts the length point by point, 40-90 µs
+        # a point on a B-spline, a third of a second for an edge sampled h / 4 apart
+        from OCP.GeomAbs import GeomAbs_Shape
+        from OCP.gp import gp_Pnt, gp_Vec
+        from OCP.TColStd import TColStd_Array1OfReal
+
+        from cadquad._arclength import cumulative_length, gauss_params, invert_length
+
+        nb = curve.NbIntervals(GeomAbs_Shape.GeomAbs_CN)
+        arr = TColStd_Array1OfReal(1, nb + 1)
+        curve.Intervals(arr, GeomAbs_Shape.GeomAbs_CN)
+        inner = [arr.Value(i) for i in range(1, nb + 2)]
+        breaks = np.unique(np.clip([u1, *inner, u2], u1, u2))
+        u_nodes, u_gauss = gauss_params(breaks, count)
+        p, v = gp_Pnt(), gp_Vec()
+
+        def speed(params):
+            out = np.empty(len(params))
+            for i, t in enumerate(params):
+                curve.D1(float(t), p, v)
+                out[i] = v.Magnitude()
+            return out
+
+        sp = speed(u_nodes)
+        start, end = sp[:-1].copy(), sp[1:].copy()
+        # at an inner break the speed may jump (a C0 knot): each side's own
+        at = np.flatnonzero(np.isin(u_nodes[1:-1], breaks)) + 1
+        if len(at):
+            eps = 1e-9 * (u2 - u1)
+            start[at] = speed(u_nodes[at] + eps)
+            end[at - 1] = speed(u_nodes[at] - eps)
+        s_nodes = cumulative_length(u_nodes, speed(u_gauss.ravel()).reshape(u_gauss.shape))
+        if not (np.isfinite(s_nodes[-1]) and s_nodes[-1] > 0):
+            return None
+        # the length is GCPnts_AbscissaPoint's: the two agree to the quadrature's accuracy
+        k = edge.length / s_nodes[-1]
+        table["last"] = (u_nodes, s_nodes * k, start * k, end * k)
+        u = invert_length(*table["last"], s)
+        u[0], u[-1] = u1, u2
+        return u
+
+    table = {}  # the arc-length table of the last sampling, for _params_at
+
     def at(count):
         s = np.linspace(0.0, edge.length, count)
         if kind == "general":
-            ua = GCPnts_UniformAbscissa(curve, count, u1, u2, 1e-10)
-            if ua.IsDone() and ua.NbPoints() == count:
-                u = np.array([ua.Parameter(i) for i in range(1, count + 1)])
-            else:  # pragma: no cover - fall back to the parameter (not arc length)
+            table["last"] = None
+            u = _uniform_abscissa(count, s)
+            if u is None:  # pragma: no cover - fall back to the parameter (not arc length)
                 u = np.linspace(u1, u2, count)
                 s = np.concatenate(
                     [
@@ -959,7 +1029,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
             s, u, pts, h = at(want)
     edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
     edge.nstar = float(inverse_size_integral(s, h)[-1])
-    return curve, kind, scale
+    return curve, kind, (table.get("last") if kind == "general" else scale)
 
 
 def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
