@@ -961,8 +961,8 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
         # a point on a B-spline, a third of a second for an edge sampled h / 4 apart
         from OCP.GeomAbs import GeomAbs_Shape
         from OCP.gp import gp_Pnt, gp_Vec
-        from OCP.TColStd import TColStd_Array1OfReal
 
+        # TColStd_Array1OfReal: the module's name for OCP 7.9 and OCP 8 alike
         from cadquad._arclength import cumulative_length, gauss_params, invert_length
 
         nb = curve.NbIntervals(GeomAbs_Shape.GeomAbs_CN)
