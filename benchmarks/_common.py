@@ -88,6 +88,33 @@ def timed_cpu(fn, *args, **kwargs):
     return out, time.perf_counter() - t, time.process_time() - c
 
 
+def gmsh_options(ap, items) -> dict[str, float]:
+    """``--gmsh-option NAME=VALUE`` items as a dict (``ap.error`` on a bad one)."""
+    out = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            ap.error(f"--gmsh-option {item!r}: expected NAME=NUMBER")
+    return out
+
+
+class Report:
+    """Lines printed as they come and kept for ``--out`` (a Markdown file)."""
+
+    def __init__(self):
+        self.lines: list[str] = []
+
+    def __call__(self, s: str = "") -> None:
+        print(s, flush=True)
+        self.lines.append(s)
+
+    def write(self, path) -> None:
+        if path:
+            Path(path).write_text("\n".join(self.lines) + "\n")
+
+
 def child_reply(mark: str, fns: dict, kind: str, spec: dict) -> int:
     """In a child of :func:`run_script_child`: run ``fns[kind](spec)``, print its result line."""
     res = fns[kind](spec)

@@ -54,7 +54,16 @@ import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import ROOT, child_reply, fmt, machine_header, median, run_script_child
+from _common import (
+    ROOT,
+    Report,
+    child_reply,
+    fmt,
+    gmsh_options,
+    machine_header,
+    median,
+    run_script_child,
+)
 
 DEFAULT_DIR = ROOT.parent / "shared" / "real-step"
 #: the small part a warm child meshes (untimed) before the timed call
@@ -223,7 +232,7 @@ def _child_gmsh(spec: dict) -> dict:
     h, keep = spec["h"], spec["planar"]
     gmsh.initialize(interruptible=False)
     try:
-        for name, value in {**GMSH_OPTIONS, **spec.get("gmsh_options", {})}.items():
+        for name, value in {**GMSH_OPTIONS, **spec.get("gmsh_opts", {})}.items():
             gmsh.option.setNumber(name, value)
         gmsh.option.setNumber("Mesh.MeshSizeMin", h)
         gmsh.option.setNumber("Mesh.MeshSizeMax", h)
@@ -412,19 +421,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, help="also write the report to this Markdown file")
     args = ap.parse_args(argv)
     stat = min if args.best else median
-    gmsh_options = {}
-    for item in args.gmsh_option:
-        name, _, value = item.partition("=")
-        try:
-            gmsh_options[name.strip()] = float(value)
-        except ValueError:
-            ap.error(f"--gmsh-option {item!r}: expected NAME=NUMBER")
-
-    lines: list[str] = []
-
-    def say(s: str = "") -> None:
-        print(s, flush=True)
-        lines.append(s)
+    gmsh_opts = gmsh_options(ap, args.gmsh_option)
+    say = Report()
 
     files = parts_in(args.folder, args.only)
     say("## Real STEP parts: cadquad vs gmsh on the same planar faces\n")
@@ -435,8 +433,8 @@ def main(argv=None) -> int:
         f"wall time; timeout {args.timeout:g} s per tool per part; cadquad workers = "
         f"{args.workers}"
     )
-    if gmsh_options:
-        say(f"- extra gmsh options: {', '.join(f'{k} = {v:g}' for k, v in gmsh_options.items())}")
+    if gmsh_opts:
+        say(f"- extra gmsh options: {', '.join(f'{k} = {v:g}' for k, v in gmsh_opts.items())}")
     say(
         "- timings are "
         + (
@@ -464,7 +462,7 @@ def main(argv=None) -> int:
                 run_child(
                     "gmsh",
                     {**spec, "planar": info["planar"], "areas": info["areas"]}
-                    | {"gmsh_options": gmsh_options},
+                    | {"gmsh_opts": gmsh_opts},
                     args.timeout,
                 )
             )
@@ -498,8 +496,7 @@ def main(argv=None) -> int:
         say("\nNotes:\n")
         for n in notes:
             say(f"- {n}")
-    if args.out:
-        args.out.write_text("\n".join(lines) + "\n")
+    say.write(args.out)
     return 0
 
 

@@ -55,7 +55,16 @@ import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import HERE, child_reply, fmt, machine_header, median, run_script_child
+from _common import (
+    HERE,
+    Report,
+    child_reply,
+    fmt,
+    gmsh_options,
+    machine_header,
+    median,
+    run_script_child,
+)
 from real_parts import DEFAULT_DIR, GMSH_OPTIONS, WARM_PART, _time_cell, _warm_cadquad, parts_in
 
 EXTRA_DIR = HERE / "extra-step"
@@ -241,7 +250,7 @@ def _child_gmsh(spec: dict) -> dict:
     _warm_gmsh(gmsh)
     gmsh.initialize(interruptible=False)
     try:
-        _setup_gmsh(gmsh, spec["h"], spec.get("gmsh_options"))
+        _setup_gmsh(gmsh, spec["h"], spec.get("gmsh_opts"))
         gmsh.logger.start()
         t, c = time.perf_counter(), time.process_time()
         try:
@@ -380,19 +389,8 @@ def main(argv=None) -> int:
     )
     ap.add_argument("--out", type=Path, help="also write the report to this Markdown file")
     args = ap.parse_args(argv)
-    gmsh_options = {}
-    for item in args.gmsh_option:
-        name, _, value = item.partition("=")
-        try:
-            gmsh_options[name.strip()] = float(value)
-        except ValueError:
-            ap.error(f"--gmsh-option {item!r}: expected NAME=NUMBER")
-
-    lines: list[str] = []
-
-    def say(s: str = "") -> None:
-        print(s, flush=True)
-        lines.append(s)
+    gmsh_opts = gmsh_options(ap, args.gmsh_option)
+    say = Report()
 
     files = []
     for folder in args.folders:
@@ -407,8 +405,8 @@ def main(argv=None) -> int:
         f"h = bbox diagonal / {args.div:g}; {args.repeats} alternating repeat(s), median wall "
         f"time; timeout {args.timeout:g} s per tool per part; warm children"
     )
-    if gmsh_options:
-        say(f"- extra gmsh options: {', '.join(f'{k} = {v:g}' for k, v in gmsh_options.items())}")
+    if gmsh_opts:
+        say(f"- extra gmsh options: {', '.join(f'{k} = {v:g}' for k, v in gmsh_opts.items())}")
     say()
     say(TABLE_HEAD)
     ratios, cpu_ratios, notes, sjs, shares = [], [], [], [], []
@@ -423,7 +421,7 @@ def main(argv=None) -> int:
         cq, gm = [], []
         for _ in range(args.repeats):
             cq.append(run_child("cadquad", spec, args.timeout))
-            gm.append(run_child("gmsh", {**spec, "gmsh_options": gmsh_options}, args.timeout))
+            gm.append(run_child("gmsh", {**spec, "gmsh_opts": gmsh_opts}, args.timeout))
         row, ratio = format_row(part, cq, gm, args.timeout)
         say(row)
         if ratio == ratio:
@@ -469,8 +467,7 @@ def main(argv=None) -> int:
         say("\nNotes:\n")
         for n in notes:
             say(f"- {n}")
-    if args.out:
-        args.out.write_text("\n".join(lines) + "\n")
+    say.write(args.out)
     return 0
 
 
