@@ -565,20 +565,16 @@ def _axis_of(surf, stype):
     return surf.AxeOfRevolution()
 
 
-def _uv_box(face, surf):
-    """The face's parameter box, widened a little inside the surface's own bounds
-    (pcurve ends may lie just outside the box the kernel reports)."""
+def _uv_box(face):
+    """The face's parameter box and its u range.
+
+    The tables of a flattening span exactly this box: widening it would take
+    a cone's table past its apex (where the radius turns back). A pcurve end
+    just outside it is clamped by the tables, an error of the pcurve's own
+    tolerance.
+    """
     umin, umax, vmin, vmax = BRepTools.UVBounds_s(face)
-    du, dv = 1e-3 * (umax - umin), 1e-3 * (vmax - vmin)
-    lo_u, hi_u = surf.FirstUParameter(), surf.LastUParameter()
-    lo_v, hi_v = surf.FirstVParameter(), surf.LastVParameter()
-    return (
-        max(umin - du, lo_u),
-        min(umax + du, hi_u),
-        max(vmin - dv, lo_v),
-        min(vmax + dv, hi_v),
-        (umin, umax),
-    )
+    return umin, umax, vmin, vmax, (umin, umax)
 
 
 def _revolved_map(face, surf, stype, degenerate: bool):
@@ -588,7 +584,7 @@ def _revolved_map(face, surf, stype, degenerate: bool):
     kind = _REVOLVED[stype]
     ax = _axis_of(surf, stype)
     origin, z_axis = _vec(ax.Location()), _vec(ax.Direction())
-    u0, u1, v0, v1, u_face = _uv_box(face, surf)
+    u0, u1, v0, v1, u_face = _uv_box(face)
     straight = kind in ("cylinder", "cone")
     v = np.linspace(v0, v1, 2 if straight else _MERIDIAN_SAMPLES)
     pts = np.array([_vec(surf.Value(u0, float(t))) for t in v])
@@ -622,7 +618,7 @@ def _arclength_map(face, surf, stype, pole=None):
 
     from cadquad._surface import ArcLength, PolarArcLength
 
-    u0, u1, v0, v1, _ = _uv_box(face, surf)
+    u0, u1, v0, v1, _ = _uv_box(face)
     u, v = np.linspace(u0, u1, _GRID), np.linspace(v0, v1, _GRID)
     pts = np.zeros((_GRID, _GRID, 3))
     du, dv = np.zeros_like(pts), np.zeros_like(pts)

@@ -461,7 +461,6 @@ class PolarArcLength(ArcLength):
     layout = "polar arc length"
 
     def __init__(self, kind, u, v, points, du, dv, pole: str):
-        SurfaceMap.__init__(self)
         self.kind, self.pole = kind, pole
         self.u, self.v = np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64)
         self.points = np.asarray(points, dtype=np.float64)
