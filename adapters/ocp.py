@@ -1,18 +1,20 @@
 """The OCP (OpenCascade) adapter: every import of the CAD kernel in cadquad is here.
 
-Pipeline, one way::
+The adapter reads the kernel; the B-rep pipeline itself (edge sampling
+policy, parity, nodes, per-face jobs, repair rounds, instance transfer,
+numbering and assembly) is kernel-free, in :mod:`cadquad._brep`, which
+documents the protocol implemented here::
 
     CAD object / file --as_shape--> TopoDS_Shape
-      --_Model--> faces, wires, edges, vertices with 1-based ids (TopExp.MapShapes order);
-                 a curved face's flattening (cadquad._surface) from its surface
-      --edges--> each CAD edge discretized once, by arc length against the size field
-                 in model space (eq. 25, 26 of the paper via cadquad._boundary)
-      --parity--> segment counts made even on every face (cadquad._parity, a T-join,
-                 on the face-edge uses of cadquad._topology)
-      --faces--> loops (cadquad._topology.boundary_loops) in each face's plane frame, or
-                 a curved face's flat plane through its pcurves -> mesh_face_loops;
-                 a curved face's nodes back on its surface, checked in its tangent planes
-      --assemble--> one conforming QuadMesh (shared edges share nodes)
+      --_Model--> faces, wires (oriented edge uses, degenerated edges left out, a
+                 seam used twice), edges, vertices with 1-based ids (TopExp.MapShapes
+                 order); a planar face's frame, a curved face's flattening
+                 (cadquad._surface) from its surface
+      --_Face--> the evaluators of a face: surface points and normals at (u, v), the
+                 (u, v) of its boundary nodes on its pcurves, bounds, validity
+      --_Curve--> an edge's curve: length, samples equally spaced in arc length,
+                 points at given arc lengths
+      --cadquad._brep.mesh_brep--> one conforming QuadMesh (shared edges share nodes)
 
 Conventions
 -----------
@@ -29,7 +31,6 @@ Conventions
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import os
@@ -37,32 +38,18 @@ import sys
 import threading
 import warnings
 from collections.abc import Iterable, Mapping
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from cadquad._boundary import inverse_size_integral, place_by_size, segment_counts
-from cadquad._errors import (
-    CADError,
-    CadquadError,
-    DependencyError,
-    GeometryError,
-    MeshingError,
-    TooManyElementsError,
-)
-from cadquad._parity import fix_global_parity
+from cadquad._brep import _match, _tol, estimate_elements, mesh_brep, user_size
+from cadquad._errors import CADError, CadquadError, DependencyError, GeometryError
+from cadquad._face import FaceOptions
 from cadquad._quadmesh import FaceMesh, QuadMesh
-from cadquad._sizes import SizeFunction, as_size_function
-from cadquad._surface import SurfaceMap, flat_size
-from cadquad._topology import (
-    boundary_loops,
-    faces_using,
-    incidence,
-    minimum_segments,
-    open_wire,
-)
+from cadquad._sizes import as_size_function
+from cadquad._surface import SurfaceMap
 from cadquad._warn import warn
 
 
@@ -399,43 +386,6 @@ def edge_ids(shape) -> dict[int, TopoDS_Shape]:
 # --------------------------------------------------------------------------------------
 # sizes in model space
 # --------------------------------------------------------------------------------------
-class _PlaneMap:
-    """Plane coordinates -> model space; picklable so faces can go to worker processes."""
-
-    def __init__(self, origin, x_axis, y_axis):
-        self.origin = np.asarray(origin, dtype=np.float64)
-        self.x_axis = np.asarray(x_axis, dtype=np.float64)
-        self.y_axis = np.asarray(y_axis, dtype=np.float64)
-
-    def __call__(self, uv):
-        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-        return self.origin + uv[:, :1] * self.x_axis + uv[:, 1:2] * self.y_axis
-
-
-class _Gather:
-    """A to_model map that returns given model points (lets SizeFunction validate 3-D calls)."""
-
-    def __init__(self, points):
-        self.points = points
-
-    def __call__(self, _uv):
-        return self.points
-
-
-def _model_sizes(sf: SizeFunction, points: np.ndarray) -> np.ndarray:
-    """Sizes at model-space points ``(K, 3)``, validated like every other size call."""
-    if sf.constant is not None:
-        return np.full(len(points), sf.constant)
-    if len(points) == 0:
-        return np.zeros(0)
-    return SizeFunction(sf.size, to_model=_Gather(points))(np.zeros((len(points), 2)))
-
-
-def _user_size(size):
-    """The user-level size spec (what a worker process rebuilds its SizeFunction from)."""
-    return size.size if isinstance(size, SizeFunction) else size
-
-
 # --------------------------------------------------------------------------------------
 # topology: faces, wires, edge uses
 # --------------------------------------------------------------------------------------
@@ -481,11 +431,38 @@ class _Face:
     used_edges: list = field(default_factory=list)
     flip: bool = False  # its flat plane's counter-clockwise is clockwise about its normal
 
-    def to_model(self, xy) -> np.ndarray:
-        """Model-space points of the face's plane (or flat) coordinates ``(K, 2)``."""
-        if self.smap is None:
-            return _PlaneMap(self.origin, self.x_axis, self.y_axis)(xy)
-        return _surface_points(self.shape, self.smap.uv(xy))
+    # -- the evaluators of cadquad._brep's face protocol --------------------------
+    def surface_points(self, uv) -> np.ndarray:
+        return _surface_points(self.shape, uv)
+
+    def surface_normals(self, uv) -> np.ndarray:
+        return _surface_normals(self.shape, uv)
+
+    def pcurve_uv(self, loop: int, counts, params) -> np.ndarray:
+        """Surface ``(u, v)`` of a loop's nodes, from the pcurves of the edges as the wire
+        uses them (a seam's two uses lie on its two pcurves)."""
+        from OCP.BRepAdaptor import BRepAdaptor_Curve2d
+
+        out = np.zeros((len(params), 2))
+        k = 0
+        for n, edge in zip(counts, self.used_edges[loop]):
+            c2d = BRepAdaptor_Curve2d(edge, self.shape)
+            for j in range(k, k + n):
+                p = c2d.Value(float(params[j]))
+                out[j] = p.X(), p.Y()
+            k += n
+        return out
+
+    def box(self):
+        box = Bnd_Box()
+        BRepBndLib.Add_s(self.shape, box)
+        return _vec(box.CornerMin()), _vec(box.CornerMax())
+
+    def is_valid(self) -> bool:
+        return _valid_cad_face(self.shape)
+
+    def estimate_points(self) -> np.ndarray:
+        return _estimate_points(self)
 
 
 def _vec(p) -> np.ndarray:
@@ -842,17 +819,36 @@ class _Model:
     def vertex_point(self, vid) -> np.ndarray:
         return _vec(BRep_Tool.Pnt_s(TopoDS.Vertex(self.vmap.FindKey(vid))))
 
+    # -- the rest of cadquad._brep's model protocol ------------------------------
+    def read_wires(self, face: _Face):
+        face.wires, face.used_edges = _face_wires(face.shape, self.emap)
 
-def _check_wires(model: _Model, face: _Face):
-    """Raise GeometryError for an open wire (consecutive edges not sharing a vertex)."""
-    ends = {e: (model.edge(e).v_first, model.edge(e).v_last) for w in face.wires for e, _ in w}
-    why = open_wire(face.wires, ends)
-    if why is not None:
-        raise GeometryError(f"face {face.fid}: {why}")
+    def curve(self, eid) -> _Curve:
+        return _Curve(self.edges[eid])
 
+    def instances(self, fids) -> dict[int, int]:
+        """Member face id -> representative face id, for faces sharing a kernel face."""
+        from OCP.TopLoc import TopLoc_Location
 
-def _wires_of(faces: Mapping[int, _Face]) -> dict[int, list]:
-    return {f: face.wires for f, face in faces.items()}
+        tmap = TopTools_IndexedMapOfShape()
+        first: dict[int, int] = {}
+        out = {}
+        for fid in sorted(fids):
+            key = tmap.Add(self.faces[fid].shape.Located(TopLoc_Location()))
+            if key in first:
+                out[fid] = first[key]
+            else:
+                first[key] = fid
+        return out
+
+    def relative_transform(self, rep_fid, fid) -> np.ndarray:
+        return _relative_transform(self.faces[rep_fid].shape, self.faces[fid].shape)
+
+    def second_order(self, fids, edge_params):
+        """``QuadMesh.surface_midpoints`` and ``curve_midpoints`` of these faces and edges."""
+        surface = _SurfaceMidpoints({f: (self.faces[f].shape, self.faces[f].smap) for f in fids})
+        curve = _EdgeMidpoints({e: (self.edges[e].shape, p) for e, p in edge_params.items()})
+        return surface, curve
 
 
 # --------------------------------------------------------------------------------------
@@ -931,27 +927,45 @@ def _points_at(curve, params, kind: str = "general") -> np.ndarray:
     return np.array([(p.X(), p.Y(), p.Z()) for p in pts], dtype=np.float64).reshape(-1, 3)
 
 
-def _sample_edge(edge: _Edge, sf: SizeFunction):
-    """Arc-length samples of the true curve and the size there (eq. 23: h linear between)."""
-    with _kernel_guard("sampling its curve", f"edge {edge.eid}"):
-        return _sample_curve(edge, sf)
+class _Curve:
+    """An edge's curve as the B-rep pipeline samples it (``cadquad._brep``: ``model.curve``).
 
+    Lines, circles and one-span degree-1 B-splines in closed form; other curves
+    through an arc-length table of the speed ``|C'(u)|`` (``cadquad._arclength``),
+    kept from the last sampling for :meth:`at_lengths`.
+    """
 
-def _sample_curve(edge: _Edge, sf: SizeFunction):
-    curve = BRepAdaptor_Curve(edge.shape)
-    kind, scale = _curve_kind(curve)
-    u1, u2 = edge.u_first, edge.u_last
-    if kind == "line":
-        length = u2 - u1
-    elif kind in ("circle", "segment"):
-        length = scale * (u2 - u1)
-    else:
-        length = GCPnts_AbscissaPoint.Length_s(curve, u1, u2, 1e-10)
-    edge.length = float(length)
-    if edge.length <= 0:
-        raise GeometryError(f"edge {edge.eid} has zero length")
+    def __init__(self, edge: _Edge):
+        self.eid, self.u1, self.u2 = edge.eid, edge.u_first, edge.u_last
+        with _kernel_guard("sampling its curve", f"edge {edge.eid}"):
+            self.curve = BRepAdaptor_Curve(edge.shape)
+            self.kind, self.scale = _curve_kind(self.curve)
+            u1, u2 = self.u1, self.u2
+            if self.kind == "line":
+                length = u2 - u1
+            elif self.kind in ("circle", "segment"):
+                length = self.scale * (u2 - u1)
+            else:
+                length = GCPnts_AbscissaPoint.Length_s(self.curve, u1, u2, 1e-10)
+        self.length = float(length)
+        self.table = None  # the arc-length table of the last sampling (general curves)
 
-    def _uniform_abscissa(count, s):
+    def samples(self, count):
+        """``count`` samples equally spaced in arc length: ``(s, u, points)``."""
+        with _kernel_guard("sampling its curve", f"edge {self.eid}"):
+            s = np.linspace(0.0, self.length, count)
+            if self.kind == "general":
+                self.table = None
+                u = self._uniform_abscissa(count, s)
+                if u is None:  # pragma: no cover - fall back to the parameter (not arc length)
+                    u = np.linspace(self.u1, self.u2, count)
+                    steps = np.diff(_points_at(self.curve, u), axis=0)
+                    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(steps, axis=1))])
+            else:
+                u = self.u1 + s / self.scale
+            return s, u, _points_at(self.curve, u, self.kind)
+
+    def _uniform_abscissa(self, count, s):
         # what GCPnts_UniformAbscissa gives, from one table of the speed |C'(u)|
         # (cadquad._arclength): OCCT inverts the length point by point, 40-90 µs
         # a point on a B-spline, a third of a second for an edge sampled h / 4 apart
@@ -961,6 +975,7 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
         # TColStd_Array1OfReal: the module's name for OCP 7.9 and OCP 8 alike
         from cadquad._arclength import cumulative_length, gauss_params, invert_length
 
+        curve, u1, u2 = self.curve, self.u1, self.u2
         nb = curve.NbIntervals(GeomAbs_Shape.GeomAbs_CN)
         arr = TColStd_Array1OfReal(1, nb + 1)
         curve.Intervals(arr, GeomAbs_Shape.GeomAbs_CN)
@@ -988,56 +1003,19 @@ def _sample_curve(edge: _Edge, sf: SizeFunction):
         if not (np.isfinite(s_nodes[-1]) and s_nodes[-1] > 0):
             return None
         # the length is GCPnts_AbscissaPoint's: the two agree to the quadrature's accuracy
-        k = edge.length / s_nodes[-1]
-        table["last"] = (u_nodes, s_nodes * k, start * k, end * k)
-        u = invert_length(*table["last"], s)
+        k = self.length / s_nodes[-1]
+        self.table = (u_nodes, s_nodes * k, start * k, end * k)
+        u = invert_length(*self.table, s)
         u[0], u[-1] = u1, u2
         return u
 
-    table = {}  # the arc-length table of the last sampling, for _params_at
-
-    def at(count):
-        s = np.linspace(0.0, edge.length, count)
-        if kind == "general":
-            table["last"] = None
-            u = _uniform_abscissa(count, s)
-            if u is None:  # pragma: no cover - fall back to the parameter (not arc length)
-                u = np.linspace(u1, u2, count)
-                s = np.concatenate(
-                    [
-                        [0.0],
-                        np.cumsum(np.linalg.norm(np.diff(_points_at(curve, u), axis=0), axis=1)),
-                    ]
-                )
-        else:
-            u = u1 + s / scale
-        pts = _points_at(curve, u, kind)
-        return s, u, pts, _model_sizes(sf, pts)
-
-    if sf.constant is not None:
-        # the size is known without looking: sample once, as densely as it needs
-        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / sf.constant) + 1))
-        s, u, pts, h = at(max(want, _SAMPLE_FIRST))
-    else:
-        s, u, pts, h = at(_SAMPLE_FIRST)
-        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / h.min()) + 1))
-        if want > _SAMPLE_FIRST:
-            s, u, pts, h = at(want)
-    edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
-    edge.nstar = float(inverse_size_integral(s, h)[-1])
-    return curve, kind, (table.get("last") if kind == "general" else scale)
-
-
-def _place_edge(edge: _Edge, curve, kind, scale, model: _Model):
-    s_nodes = place_by_size(edge.s, edge.h, edge.n)
-    with _kernel_guard("placing its nodes", f"edge {edge.eid}"):
-        params = _params_at(curve, kind, scale, edge.u_first, edge.s, edge.u, s_nodes)
-        params[0], params[-1] = edge.u_first, edge.u_last
-        pts = _points_at(curve, params, kind)
-    # the end nodes are the vertices, shared with every other edge that meets there
-    pts[0] = model.vertex_point(edge.v_first)
-    pts[-1] = model.vertex_point(edge.v_last)
-    edge.params, edge.points = params, pts
+    def at_lengths(self, edge: _Edge, s_nodes):
+        """Parameters and points of the nodes at arc lengths ``s_nodes`` along ``edge``."""
+        with _kernel_guard("placing its nodes", f"edge {self.eid}"):
+            scale = self.table if self.kind == "general" else self.scale
+            params = _params_at(self.curve, self.kind, scale, self.u1, edge.s, edge.u, s_nodes)
+            params[0], params[-1] = self.u1, self.u2
+            return params, _points_at(self.curve, params, self.kind)
 
 
 class _EdgeMidpoints:
@@ -1091,67 +1069,6 @@ class _SurfaceMidpoints:
 # --------------------------------------------------------------------------------------
 # faces
 # --------------------------------------------------------------------------------------
-def _face_loops(model: _Model, face: _Face):
-    """Per wire: [global node ids, edge id per node, curve parameter per node]
-    (:func:`cadquad._topology.boundary_loops` on the edges' nodes)."""
-    eids = {e for w in face.wires for e, _ in w}
-    return boundary_loops(
-        face.wires,
-        {e: model.edges[e].nodes for e in eids},
-        {e: model.edges[e].params for e in eids},
-    )
-
-
-def _signed_area(uv):
-    x, y = uv[:, 0], uv[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
-def _pcurve_uv(model, face: _Face, loop: int, params) -> np.ndarray:
-    """Surface ``(u, v)`` of a loop's nodes, from the pcurves of the edges as the wire
-    uses them (a seam's two uses lie on its two pcurves)."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve2d
-
-    out = np.zeros((len(params), 2))
-    k = 0
-    for (eid, _fwd), edge in zip(face.wires[loop], face.used_edges[loop]):
-        n = len(model.edges[eid].nodes) - 1  # the use's nodes, its last one left out
-        c2d = BRepAdaptor_Curve2d(edge, face.shape)
-        for j in range(k, k + n):
-            p = c2d.Value(float(params[j]))
-            out[j] = p.X(), p.Y()
-        k += n
-    return out
-
-
-def _orient_loops(face: _Face, loops, points, model=None):
-    """Map loops to the face frame (a curved face: to its flat plane, through each
-    node's pcurve); outer loop (largest area) first and CCW, holes CW."""
-    frame_uv = []
-    for w, (ids, _eids, params) in enumerate(loops):
-        if face.smap is not None:
-            frame_uv.append(face.smap.flat(_pcurve_uv(model, face, w, params)))
-            continue
-        d = points[ids] - face.origin
-        uv = np.column_stack([d @ face.x_axis, d @ face.y_axis])
-        frame_uv.append(uv)
-    areas = [_signed_area(uv) for uv in frame_uv]
-    outer = int(np.argmax(np.abs(areas)))
-    order = [outer] + [k for k in range(len(loops)) if k != outer]
-    out = []
-    for rank, k in enumerate(order):
-        ids, eids, params = loops[k]
-        uv = frame_uv[k]
-        want_ccw = rank == 0
-        if (areas[k] > 0) != want_ccw:
-            log.debug("face %d: loop %d walked against the face orientation", face.fid, k + 1)
-            # reverse, keeping the first node first
-            rev = np.concatenate([[0], np.arange(len(ids) - 1, 0, -1)])
-            ids, eids, params, uv = ids[rev], eids[rev], params[rev], uv[rev]
-        out.append((ids, eids, params, uv))
-    return out
-
-
 def _trsf_matrix(trsf) -> np.ndarray:
     return np.array([[trsf.Value(r, c) for c in range(1, 5)] for r in range(1, 4)])
 
@@ -1163,461 +1080,15 @@ def _relative_transform(rep_face, member_face) -> np.ndarray:
     return _trsf_matrix(t_mem.Multiplied(t_rep.Inverted()))
 
 
-def _match(a: np.ndarray, b: np.ndarray, tol: float):
-    """Index into ``b`` of each row of ``a`` (equal within ``tol``), or None."""
-    if len(a) != len(b):
-        return None
-    where = {tuple(k): i for i, k in enumerate(np.round(b / tol).astype(np.int64).tolist())}
-    perm = [where.get(tuple(k), -1) for k in np.round(a / tol).astype(np.int64).tolist()]
-    perm = np.array(perm, dtype=np.int64)
-    if (perm < 0).any() or len(np.unique(perm)) != len(perm):
-        return None
-    return perm
-
-
-def _instances(model: _Model, prepared) -> dict[int, int]:
-    """Member face id -> representative face id, for faces sharing a kernel face."""
-    from OCP.TopLoc import TopLoc_Location
-
-    tmap = TopTools_IndexedMapOfShape()
-    first: dict[int, int] = {}
-    out = {}
-    for fid in sorted(prepared):
-        key = tmap.Add(model.faces[fid].shape.Located(TopLoc_Location()))
-        if key in first:
-            out[fid] = first[key]
-        else:
-            first[key] = fid
-    return out
-
-
-def _tol(points: np.ndarray) -> float:
-    return 1e-9 * (1.0 + float(np.abs(points).max())) if len(points) else 1e-9
-
-
-def _transfer(model, rep_fid, fid, prepared, rep_pts2d, rep_quads, points):
-    """The representative's mesh moved onto a congruent member face, or None."""
-    rep, mem = model.faces[rep_fid], model.faces[fid]
-    m = _relative_transform(rep.shape, mem.shape)
-    rot, shift = m[:, :3], m[:, 3]
-    rep_ids = np.concatenate([ids for ids, *_ in prepared[rep_fid]])
-    mem_ids = np.concatenate([ids for ids, *_ in prepared[fid]])
-    perm = _match(points[rep_ids] @ rot.T + shift, points[mem_ids], _tol(points))
-    if perm is None:
-        return None
-    nb = len(rep_ids)
-    inner = _PlaneMap(rep.origin, rep.x_axis, rep.y_axis)(rep_pts2d[nb:]) @ rot.T + shift
-    d = inner - mem.origin
-    inner_uv = np.column_stack([d @ mem.x_axis, d @ mem.y_axis])
-    local = np.concatenate([perm, nb + np.arange(len(inner))])
-    quads = local[rep_quads]
-    if float(np.dot(rot @ rep.normal, mem.normal)) < 0:
-        quads = quads[:, ::-1]  # the copy faces the other way (a REVERSED instance)
-    uv = np.vstack([np.concatenate([uv for *_, uv in prepared[fid]]), inner_uv])
-    return uv, np.ascontiguousarray(quads)
-
-
-def _validate_loops(face: _Face, loops_uv):
-    import shapely
-
-    polys = [shapely.Polygon(uv) for uv in loops_uv]
-    outer = shapely.Polygon(loops_uv[0], holes=loops_uv[1:])
-    if all(p.is_valid for p in polys) and outer.is_valid and outer.area > 0:
-        return
-    why = shapely.is_valid_reason(outer)
-    for k, p in enumerate(polys):
-        if not p.is_valid:
-            why = f"wire {k + 1}: {shapely.is_valid_reason(p)}"
-            break
-    raise GeometryError(
-        f"face {face.fid}: the boundary is self-intersecting or its holes overlap ({why}); "
-        "if the CAD face is valid, a smaller size along its edges may help"
-    )
-
-
-def _mesh_face_job(job):
-    """Mesh one face (runs in a worker process when an executor is given)."""
-    from cadquad._face import mesh_face_loops
-
-    fid, loops_uv, size, to_model, options = job
-    try:
-        # a curved face's size (a FlatSize) maps its flat plane to the model itself
-        sf = SizeFunction(size, to_model=to_model)
-        result = mesh_face_loops(loops_uv, sf, options=options)
-        pts, quads = result[0], result[1]
-        return fid, np.asarray(pts, dtype=np.float64), np.asarray(quads, dtype=np.int64), None
-    except CadquadError as exc:
-        return fid, None, None, exc
-
-
-def _on_surface(face: _Face, loops, points, fid, pts2d, quads, exc):
-    """A curved face's flat mesh put on its surface, checked there.
-
-    The interior nodes go to the surface point of their ``(u, v)``; the
-    quads turn to face the outward normal. Each corner's scaled Jacobian is
-    measured in the tangent plane at the quad's centre (the surface normal
-    there, facing out of the face): the flat mesh is valid, but a flattening
-    that distorts, or a quad spanning a large turn of the surface, could
-    fold it on the part. A fold is returned as a MeshingError at the bad
-    quads, so that the repair refines there like for any other failure.
-
-    Returns ``(fid, pts2d, quads, exc)`` and ``(interior points, quads, normals)``.
-    """
-    nb = sum(len(ids) for ids, *_ in loops)
-    smap = face.smap
-    inner = _surface_points(face.shape, smap.uv(pts2d[nb:]))
-    if face.flip:
-        quads = np.ascontiguousarray(quads[:, ::-1])
-    centre = pts2d[quads].mean(axis=1)
-    normals = _surface_normals(face.shape, smap.uv(centre))
-    b_pts = points[np.concatenate([ids for ids, *_ in loops])]
-    P = np.vstack([b_pts, inner])
-    Q = P[quads]
-    e1 = np.roll(Q, -1, axis=1) - Q
-    e2 = np.roll(Q, 1, axis=1) - Q
-    l1, l2 = np.linalg.norm(e1, axis=2), np.linalg.norm(e2, axis=2)
-    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
-    tiny = 1e-12 * (1.0 + float(np.abs(P).max()))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        sj = cr / (l1 * l2)
-    bad = ~((sj > 0) & (l1 > tiny) & (l2 > tiny)).all(axis=1)
-    if bad.any():
-        err = MeshingError(
-            f"face {face.fid}: {int(bad.sum())} quad(s) fold over on the {smap.kind} surface "
-            f"(laid out as {smap.layout}, distortion {smap.distortion:.3g})",
-            where=centre[bad],
-        )
-        return (fid, None, None, err), None
-    return (fid, pts2d, quads, None), (inner, quads, normals)
-
-
-def _compacted(points, quads, boundary, faces, edge_nodes, vertex_nodes):
-    """Drop nodes used by no quad (and edges / vertices of failed faces only); renumber."""
-    used = np.zeros(len(points), dtype=bool)
-    used[quads.ravel()] = True
-    new = np.cumsum(used) - 1
-    faces = {fid: dataclasses.replace(fm, nodes=new[fm.nodes]) for fid, fm in faces.items()}
-    edge_nodes = {e: new[ids] for e, ids in edge_nodes.items() if used[ids].all()}
-    vertex_nodes = {v: int(new[k]) for v, k in vertex_nodes.items() if used[k]}
-    return points[used], new[quads], boundary[used], faces, edge_nodes, vertex_nodes
-
-
-def _face_options(options: dict):
-    """Flat keyword options -> the FaceOptions of cadquad._face (validated there)."""
-    if "options" in options and len(options) == 1:  # an explicit FaceOptions
-        return options["options"]
-    from cadquad._api import face_options
-
-    return face_options(**options) if options else None
-
-
-def _face_error(fid, exc) -> CadquadError:
-    cls = type(exc) if isinstance(exc, CadquadError) else GeometryError
-    msg = str(exc)
-    if not msg.startswith(f"face {fid}"):
-        msg = f"face {fid}: {msg}"
-    try:
-        return cls(msg)
-    except Exception:  # pragma: no cover - an error class with another signature
-        return GeometryError(msg)
-
-
-# --------------------------------------------------------------------------------------
-# short edges, slivers and the local repair (issues 13 and 17)
-# --------------------------------------------------------------------------------------
-#: rounds of local repair (size halved around the trouble) before a face is reported
-_REPAIR_ROUNDS = 5
-#: a CAD edge shorter than this times the size caps the size around it at its length
-#: (faces with an edge under 0.1 h failed 20x as often as those above 0.2 h; capping
-#: up to 0.25 h also graded faces that never failed, at up to 2.5x the time)
-_SHORT = 0.1
-#: ... but never below this fraction of the size: a tiny CAD edge (a modelling
-#: artefact far below h) is one segment beside segments of h / 32, not a cascade
-_SHORT_FLOOR = 1.0 / 32.0
-#: a planar face whose area is below this times h^2 is a sliver (reported)
-_SLIVER = 1e-3
-#: toggle cost added to the edges a repair round did not touch (keeps parity local)
-_FIXED_COST = 1e3
-#: trouble spots kept per face and round (each is a cap every size query evaluates)
-_MOST_SPOTS = 64
-
-
-def _compiled(fopt):
-    """``fopt`` with the compiled kernels unless the caller chose (same quads, faster)."""
-    from dataclasses import replace
-
-    from cadquad._face import FaceOptions
-
-    fopt = fopt or FaceOptions()
-    return fopt if fopt.compiled is not None else replace(fopt, compiled=True)
-
-
-def _crossings(loops_uv) -> np.ndarray:
-    """Where discretized loops cross or touch themselves or each other, (K, 2)."""
-    import re
-
-    import shapely
-
-    rings = [shapely.LineString(np.vstack([uv, uv[:1]])) for uv in loops_uv]
-    found = []
-    # noding the rings adds a vertex at every crossing that is no input node
-    nodes = shapely.get_coordinates(shapely.union_all(rings))
-    known = {tuple(p) for p in np.concatenate(loops_uv).tolist()}
-    found += [p for p in nodes.tolist() if tuple(p) not in known]
-    # touching at a node: GEOS names the place
-    polys = [shapely.Polygon(uv) for uv in loops_uv]
-    polys.append(shapely.Polygon(loops_uv[0], holes=loops_uv[1:]))
-    for p in polys:
-        m = re.search(r"\[([-+0-9.eE]+) ([-+0-9.eE]+)", shapely.is_valid_reason(p))
-        if m:
-            found.append([float(m.group(1)), float(m.group(2))])
-    return np.array(found, dtype=np.float64).reshape(-1, 2)
-
-
 def _valid_cad_face(face) -> bool:
     from OCP.BRepCheck import BRepCheck_Analyzer
 
     return bool(BRepCheck_Analyzer(face).IsValid())
 
 
-def _trouble(model: _Model, face: _Face, exc, points) -> np.ndarray | None:
-    """Model-space points to refine around after ``exc`` on ``face`` (K, 3), or None.
-
-    None: refining cannot help (a CAD face whose own wire crosses itself).
-    """
-    to3d = face.to_model
-    where = getattr(exc, "where", None)
-    if where is not None and len(where):
-        return to3d(np.asarray(where, dtype=np.float64)[:, :2])
-    ids = np.concatenate([model.edges[e].nodes for w in face.wires for e, _ in w])
-    if "self-intersecting" in str(exc):
-        if not _valid_cad_face(face.shape):
-            return None  # the CAD face itself crosses itself: no size can help
-        spots = _crossings(
-            [uv for *_, uv in _orient_loops(face, _face_loops(model, face), points, model)]
-        )
-        if len(spots):
-            return to3d(spots)
-    return points[ids]  # nothing more precise: the whole boundary of the face
-
-
-def _thin_spots(pts: np.ndarray, vals: np.ndarray, most: int = _MOST_SPOTS):
-    """One point per cell of half its cap (trouble spots come by the thousand).
-
-    The cells grow until at most ``most`` points are left: the cap then
-    keeps its value at the kept points, and about ``rate * cell`` more
-    between them, which the next round corrects where it matters.
-    """
-    cell = 0.5
-    while True:
-        key = np.column_stack(
-            [np.floor(pts / (cell * vals[:, None])), np.floor(2 * np.log2(vals))[:, None]]
-        )
-        _, first = np.unique(key, axis=0, return_index=True)
-        if len(first) <= most:
-            first = np.sort(first)
-            return pts[first], vals[first]
-        cell *= 1.5
-
-
-class _Discretization:
-    """The CAD edges' nodes, placed once for all faces and re-placed by the repair.
-
-    Why one object: a face cannot change its boundary on its own (its edges
-    are shared), so every size reduction goes through the model-space size
-    field here, and every edge it reaches is re-sampled, re-counted (with the
-    global parity restricted, as far as possible, to the re-sampled edges) and
-    re-placed for every face that uses it. Old interior node ids of a
-    re-placed edge are left unused (``orphans``) and compacted away at the end.
-    """
-
-    def __init__(self, model: _Model, eids, curves, mins, sf: SizeFunction, user_size):
-        self.model, self.eids, self.curves, self.mins = model, list(eids), curves, mins
-        self.sf, self.user_size = sf, user_size
-        self.col = {e: k for k, e in enumerate(self.eids)}
-        edges = [model.edges[e] for e in self.eids]
-        self.h_max = (
-            sf.constant if sf.constant is not None else 2.0 * max(float(e.h.max()) for e in edges)
-        )
-        self.lo = np.array([e.samples.min(0) for e in edges]).reshape(-1, 3)
-        self.hi = np.array([e.samples.max(0) for e in edges]).reshape(-1, 3)
-        self.cap_pts, self.cap_vals = np.zeros((0, 3)), np.zeros(0)
-        self.field = None  # the ModelCaps once there is a cap
-        self.vids = sorted({v for e in edges for v in (e.v_first, e.v_last)})
-        self.vertex_nodes = {v: k for k, v in enumerate(self.vids)}
-        self.points = [np.array([model.vertex_point(v) for v in self.vids]).reshape(-1, 3)]
-        self.next_id = len(self.vids)
-        self.n = None
-        self.orphans = 0
-        self.repaired: set[int] = set()
-        self._array = None
-
-    # -- the size field --------------------------------------------------------
-    def add_caps(self, pts, vals) -> list[int]:
-        """Cap the size at ``pts``; re-sample and return the edges it reached."""
-        from cadquad._modelcaps import ModelCaps
-
-        pts, vals = _thin_spots(np.asarray(pts).reshape(-1, 3), np.asarray(vals), most=10**9)
-        new = ModelCaps(self.user_size, pts, vals, self.h_max)
-        self.cap_pts = np.concatenate([self.cap_pts, pts])
-        self.cap_vals = np.concatenate([self.cap_vals, vals])
-        self.field = ModelCaps(self.user_size, self.cap_pts, self.cap_vals, self.h_max)
-        self.sf = SizeFunction(self.field)
-        reached = []
-        for k, eid in enumerate(self.eids):
-            if not len(new.near(self.lo[k], self.hi[k]).caps):
-                continue
-            edge = self.model.edges[eid]
-            if (_model_sizes(self.sf, edge.samples) < edge.h * (1 - 1e-9)).any():
-                self.curves[eid] = _sample_edge(edge, self.sf)
-                self.lo[k], self.hi[k] = edge.samples.min(0), edge.samples.max(0)
-                reached.append(eid)
-        return reached
-
-    def face_size(self, face: _Face, loops):
-        """The size a face is meshed with: the user's, or the caps that reach it."""
-        if self.field is None:
-            return self.user_size
-        if face.smap is not None:
-            # the caps that reach the face's own box (it bulges out of its edges' box)
-            box = Bnd_Box()
-            BRepBndLib.Add_s(face.shape, box)
-            near = self.field.near(_vec(box.CornerMin()), _vec(box.CornerMax()))
-            return near if len(near.caps) else self.user_size
-        pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
-        near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
-        return self.user_size if near is None else near
-
-    def cap_short_edges(self):
-        """Cap the size around CAD edges far shorter than it, and report slivers.
-
-        A CAD edge of length ``L`` much below ``h`` gets one segment, and its
-        faces a segment ``L`` beside segments ``h``: splitting lines from there
-        make needle elements, which is where most planar faces failed. The
-        size is capped at ``max(L, h / 32)`` at its points and graded away at
-        the thin-feature rate, so the edges around it (on every face that
-        shares them) are graded down towards it. A sliver face (area below
-        ``1e-3 h^2``) is meshed with what its edges give it (no cap from its
-        width, which would grade its neighbours down to nothing) and reported.
-        """
-        pts, vals = [], []
-        for eid in self.eids:
-            edge = self.model.edges[eid]
-            h = float(edge.h.min())
-            if edge.length < _SHORT * h:
-                take = edge.samples[[0, len(edge.samples) // 2, -1]]
-                pts.append(take)
-                vals.append(np.full(3, max(edge.length, _SHORT_FLOOR * h)))
-        slivers = []
-        for fid, face in self.model.faces.items():
-            h = min(float(self.model.edges[e].h.min()) for w in face.wires for e, _ in w)
-            if abs(face.area) < _SLIVER * h * h and _valid_cad_face(face.shape):
-                slivers.append(f"face {fid} (area {face.area:.3g}, {face.area / h**2:.2g} h^2)")
-        if slivers:
-            warnings.warn(
-                "sliver face(s) far below the element size, meshed with the fewest quads "
-                "their edges allow: " + ", ".join(slivers),
-                stacklevel=3,
-            )
-        if pts:
-            self.add_caps(np.concatenate(pts), np.concatenate(vals))
-
-    # -- counts and nodes ------------------------------------------------------
-    def _uses(self):
-        return incidence(_wires_of(self.model.faces), self.col)
-
-    def counts(self, free=None) -> np.ndarray:
-        """Segment counts with even faces; after a repair only ``free`` edges change if they can."""
-        from cadquad._parity import face_totals, toggle_costs, toggle_edges
-
-        nstar = np.array([self.model.edges[e].nstar for e in self.eids])
-        minimum = np.array([self.mins[e] for e in self.eids])
-        n_faces, use_face, use_edge = self._uses()
-        if free is None:
-            n = segment_counts(nstar, minimum)
-            return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
-        loose = np.zeros(len(self.eids), dtype=bool)
-        loose[[self.col[e] for e in free]] = True
-        n = self.n.copy()
-        n[loose] = segment_counts(nstar[loose], minimum[loose])
-        odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
-        if odd.any():
-            cost, step = toggle_costs(n, nstar, minimum)
-            cost = cost + np.where(loose, 0.0, _FIXED_COST)
-            toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
-            n = n + np.where(toggles, step, 0)
-        return n
-
-    def place(self, n, eids, on_error=None):
-        """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
-        an edge OCCT could not place nodes on (``errors="skip"``), instead of raising."""
-        self.n = np.asarray(n, dtype=np.int64)
-        for eid in eids:
-            edge = self.model.edges[eid]
-            if edge.nodes is not None:
-                self.orphans += len(edge.nodes) - 2
-            edge.n = int(self.n[self.col[eid]])
-            try:
-                _place_edge(edge, *self.curves[eid], self.model)
-            except CADError as exc:
-                if on_error is None:
-                    raise
-                on_error(eid, exc)
-                edge.nodes = None
-                continue
-            inner = np.arange(self.next_id, self.next_id + edge.n - 1)
-            self.next_id += edge.n - 1
-            edge.nodes = np.concatenate(
-                [[self.vertex_nodes[edge.v_first]], inner, [self.vertex_nodes[edge.v_last]]]
-            ).astype(np.int64)
-            self.points.append(edge.points[1:-1])
-        self._array = None
-
-    def point_array(self) -> np.ndarray:
-        if self._array is None:
-            self._array = np.concatenate(self.points)
-        return self._array
-
-    # -- the repair --------------------------------------------------------------
-    def repair(self, spots) -> set[int]:
-        """Halve the size around ``spots`` (model space); the edges whose nodes changed."""
-        spots = [_thin_spots(p, 0.5 * _model_sizes(self.sf, p)) for p in spots]
-        pts = np.concatenate([p for p, _ in spots])
-        reached = self.add_caps(pts, np.concatenate([v for _, v in spots]))
-        if not reached:
-            return set()
-        old = self.n
-        n = self.counts(reached)
-        changed = set(reached) | {e for e in self.eids if n[self.col[e]] != old[self.col[e]]}
-        self.place(n, sorted(changed))
-        self.repaired |= set(faces_using(_wires_of(self.model.faces), changed))
-        return changed
-
-
 # --------------------------------------------------------------------------------------
 # the element-count guard
 # --------------------------------------------------------------------------------------
-def _estimate_elements(model: _Model, sf: SizeFunction, errors: str = "raise") -> float:
-    """Estimated number of quads: integral of dA / h^2 over the planar faces.
-
-    With ``errors="skip"`` a face OCCT cannot sample is counted at the size at its
-    frame's origin (the estimate is a guard; meshing that face reports its own failure).
-    """
-    if sf.constant is not None:
-        return sum(f.area for f in model.faces.values()) / sf.constant**2
-    total = 0.0
-    for face in model.faces.values():
-        try:
-            pts = _estimate_points(face)
-        except CADError:
-            if errors == "raise":
-                raise
-            pts = face.origin[None, :]
-        h = _model_sizes(sf, pts)
-        total += face.area * float(np.mean(1.0 / h**2))
-    return total
-
-
 def _estimate_points(face: _Face) -> np.ndarray:
     """Model-space points of a grid over the face's parameter box, those on the face."""
     with _kernel_guard("sampling it for the element estimate", f"face {face.fid}"):
@@ -1656,6 +1127,7 @@ def mesh_shape(
     order: int = 1,
     serendipity: bool = True,
     curved: bool = True,
+    options: FaceOptions | None = None,
     **face_options,
 ) -> QuadMesh:
     """Conforming all-quad mesh of the faces of a CAD shape.
@@ -1733,291 +1205,25 @@ def mesh_shape(
         raise ValueError(f"order must be 1 or 2, got {order!r}")
     if workers is not None and executor is not None:
         raise ValueError("give either executor= or workers=, not both")
-    sf = as_size_function(_user_size(size))
-    fopt = _face_options(face_options)
+    if options is not None and face_options:
+        raise TypeError(f"give either options= or face options {sorted(face_options)}, not both")
+    sf = as_size_function(user_size(size))
+    if options is None and face_options:
+        from cadquad._api import face_options as _flat_options
+
+        options = _flat_options(**face_options)
     shape = as_shape(shape_or_path)
     model = _Model(shape, _source(shape_or_path))
     model.classify(errors, curved=curved)
-
-    if max_elements is not None:
-        est = _estimate_elements(model, sf, errors)
-        if est > max_elements:
-            raise TooManyElementsError(
-                f"about {est:.3g} quads estimated on {len(model.faces)} planar face(s), "
-                f"more than max_elements = {max_elements}; use a larger size or raise max_elements"
-            )
-
-    failed: dict[int, str] = dict(model.failed)
-
-    def fail(fid, exc):
-        err = _face_error(fid, exc)
-        if errors == "raise":
-            raise err from exc
-        failed[fid] = str(err)
-        model.faces.pop(fid, None)
-
-    # 1. topology of every planar face (walks the wires, checks that they close)
-    for fid, face in list(model.faces.items()):
-        try:
-            face.wires, face.used_edges = _face_wires(face.shape, model.emap)
-            if not face.wires:
-                raise GeometryError(f"face {fid} has no boundary wire")
-            _check_wires(model, face)
-        except CadquadError as exc:
-            fail(fid, exc)
-    if not model.faces:
-        raise CADError(f"no face could be meshed: {failed}")
-
-    # 2. every edge of a meshed face, once, against the size field in model space
-    eids = sorted({e for f in model.faces.values() for w in f.wires for e, _ in w})
-    curves = {}
-    for eid in eids:
-        try:
-            curves[eid] = _sample_edge(model.edges[eid], sf)
-        except (GeometryError, CADError) as exc:
-            for fid in faces_using(_wires_of(model.faces), [eid]):
-                fail(fid, exc)
-    if not model.faces:
-        raise CADError(f"no face could be meshed: {failed}")
-    eids = sorted({e for f in model.faces.values() for w in f.wires for e, _ in w})
-    mins = minimum_segments(
-        [f.wires for f in model.faces.values()],
-        {e: model.edges[e].closed for e in eids},
-        {e: model.edges[e].length for e in eids},
-    )
-    user_size = _user_size(size)
-
-    # 3-4. counts, global parity and nodes; the size is first capped around CAD
-    # edges far shorter than it (issue 17) and around the vertices of sliver faces
-    disc = _Discretization(model, eids, curves, mins, sf, user_size)
-    disc.cap_short_edges()
-
-    def edge_failed(eid, exc):
-        for fid in faces_using(_wires_of(model.faces), [eid]):
-            fail(fid, exc)
-
-    disc.place(disc.counts(), eids, on_error=edge_failed if errors == "skip" else None)
-    if not model.faces:
-        raise CADError(f"no face could be meshed: {failed}")
-
-    # repair rounds mesh with the compiled kernels (bit-identical to the numpy
-    # reference, which small faces use to spare a process loading numba): a face
-    # that fails is slow to fail, and it is met again every round
-    repair_opt = _compiled(fopt)
-    in_repair = False
-
-    def job(fid):
-        face = model.faces[fid]
-        loops_uv = [uv for *_, uv in prepared[fid]]
-        fsize = disc.face_size(face, prepared[fid])
-        opt = repair_opt if in_repair else fopt
-        if face.smap is not None:
-            return (fid, loops_uv, flat_size(fsize, face.smap), None, opt)
-        return (fid, loops_uv, fsize, _PlaneMap(face.origin, face.x_axis, face.y_axis), opt)
-
-    done = 0
-    total = 0
-
-    def tick(k=1):
-        nonlocal done
-        done += k
-        if progress is not None:
-            progress(done, total)
-
-    def ticked(results, count):
-        for r in results:
-            if count:
-                tick()
-            yield r
-
-    def run(fids, count=True):
-        jobs = [job(fid) for fid in fids]
-        if not jobs:
-            return []
-        if workers is not None and workers > 1:
-            # faces in chunks (a few per worker): most faces of a real part cost a
-            # millisecond, far less than shipping one job to a process
-            chunk = max(1, len(jobs) // (4 * workers))
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                return list(ticked(pool.map(_mesh_face_job, jobs, chunksize=chunk), count))
-        if executor is not None:
-            return list(ticked(executor.map(_mesh_face_job, jobs), count))
-        return list(ticked((_mesh_face_job(j) for j in jobs), count))
-
-    # 5. per face: loops in the plane frame, then the face mesher. A face that fails
-    # (invalid quads, or a discretized boundary that crosses itself) caps the size
-    # around its trouble spots; the edges the cap reaches are re-placed for every
-    # face that uses them and only the faces whose loops changed are meshed again.
-    prepared, results, pending = {}, {}, {}
-    lifted = {}  # curved faces: (interior points, quads, normals) on the surface
-    ever_failed: set[int] = set()
-    todo = sorted(model.faces)
-    for rnd in range(_REPAIR_ROUNDS + 1):
-        points = disc.point_array()
-        for fid in todo:
-            face = model.faces[fid]
-            prepared.pop(fid, None)
-            results.pop(fid, None)
-            pending.pop(fid, None)
-            try:
-                loops = _orient_loops(face, _face_loops(model, face), points, model)
-                _validate_loops(face, [uv for *_, uv in loops])
-            except CadquadError as exc:
-                pending[fid] = (exc, _trouble(model, face, exc, points))
-                continue
-            prepared[fid] = loops
-        meshable = [f for f in todo if f in prepared]
-        if rnd == 0:
-            # Faces that are located copies of one kernel face (the top and bottom of
-            # an extrusion, patterned features) get congruent meshes when the size is
-            # constant: OCCT keeps one triangulation per kernel face, so attach() is
-            # then exact.
-            planar = {f: p for f, p in prepared.items() if model.faces[f].smap is None}
-            inst = _instances(model, planar) if sf.constant is not None else {}
-            total = len(prepared)
-            tick(0)
-            results.update({r[0]: r for r in run([f for f in meshable if f not in inst])})
-            retry = []
-            for fid, rep_fid in inst.items():
-                _, rep_pts, rep_quads, rep_exc = results[rep_fid]
-                moved = None
-                if rep_exc is None:
-                    moved = _transfer(model, rep_fid, fid, prepared, rep_pts, rep_quads, points)
-                if moved is None:
-                    retry.append(fid)
-                else:
-                    results[fid] = (fid, *moved, None)
-                    tick()
-            results.update({r[0]: r for r in run(retry)})
-        else:  # a repair round: progress counts each face once, as it was first meshed
-            results.update({r[0]: r for r in run(meshable, count=False)})
-        for fid in meshable:
-            if results[fid][3] is None and model.faces[fid].smap is not None:
-                results[fid], lifted[fid] = _on_surface(
-                    model.faces[fid], prepared[fid], points, *results[fid]
-                )
-            exc = results[fid][3]
-            if exc is not None:
-                pending[fid] = (exc, _trouble(model, model.faces[fid], exc, points))
-                del results[fid]
-        ever_failed |= set(pending)
-        if not pending or rnd == _REPAIR_ROUNDS:
-            break
-        in_repair = True
-        log.info(
-            "round %d: repairing face(s) %s locally: %s",
-            rnd + 1,
-            sorted(pending),
-            "; ".join(
-                f"{e} ({0 if w is None else len(w)} trouble points)" for e, w in pending.values()
-            )[:600],
-        )
-        repairable = [f for f, (_, spots) in pending.items() if spots is not None]
-        if not repairable:
-            break
-        changed = disc.repair([pending[f][1] for f in repairable])
-        todo = sorted(set(faces_using(_wires_of(model.faces), changed)) | set(repairable))
-    mended = sorted(f for f in ever_failed if f in results)
-    if mended:
-        log.warning(
-            "face(s) %s meshed after %d round(s) of local size reduction (faces re-meshed "
-            "because a shared edge changed: %s)",
-            mended,
-            rnd,
-            sorted(f for f in disc.repaired if f in results and f not in ever_failed),
-        )
-    for fid, (exc, spots) in sorted(pending.items()):
-        prepared.pop(fid, None)
-        if spots is not None and rnd:
-            exc = type(exc)(f"{exc} (after {rnd} round(s) of local size reduction)")
-        fail(fid, exc)
-    points = disc.point_array()
-    next_id = len(points)
-    n_boundary = len(points)
-    vertex_nodes, vids = disc.vertex_nodes, disc.vids
-    results = [results[fid] for fid in sorted(results)]
-
-    # 6. assemble, in face id order (so serial and parallel runs agree bit for bit)
-    all_quads, all_fids, extra, faces_out = [], [], [], {}
-    for fid, pts2d, quads, exc in results:
-        if exc is not None:
-            fail(fid, exc)
-            continue
-        face = model.faces[fid]
-        loops = prepared[fid]
-        b_ids = np.concatenate([ids for ids, *_ in loops])
-        b_eids = np.concatenate([e for _, e, _, _ in loops])
-        b_par = np.concatenate([p for _, _, p, _ in loops])
-        nb = len(b_ids)
-        n_in = len(pts2d) - nb
-        inner_ids = np.arange(next_id, next_id + n_in, dtype=np.int64)
-        next_id += n_in
-        local = np.concatenate([b_ids, inner_ids])
-        uv = np.vstack([np.concatenate([uv for *_, uv in loops]), pts2d[nb:]])
-        curved = {}
-        if face.smap is None:
-            extra.append(_PlaneMap(face.origin, face.x_axis, face.y_axis)(pts2d[nb:]))
-        else:
-            inner, quads, normals = lifted[fid]
-            extra.append(inner)
-            uv = face.smap.uv(uv)
-            curved = dict(
-                surface=face.smap.kind,
-                quad_normals=normals,
-                flattening=face.smap.layout,
-                distortion=face.smap.distortion,
-            )
-        faces_out[fid] = FaceMesh(
-            face_id=fid,
-            nodes=local,
-            quads=quads,
-            uv=uv,
-            edge_ids=np.concatenate([b_eids, np.full(n_in, -1)]),
-            edge_params=np.concatenate([b_par, np.full(n_in, np.nan)]),
-            origin=face.origin,
-            x_axis=face.x_axis,
-            y_axis=face.y_axis,
-            normal=face.normal,
-            **curved,
-        )
-        all_quads.append(local[quads])
-        all_fids.append(np.full(len(quads), fid, dtype=np.int64))
-
-    if not faces_out:
-        raise CADError(f"no face could be meshed: {failed}")
-    points = np.concatenate([points, *extra]) if extra else points
-    boundary = np.zeros(len(points), dtype=bool)
-    boundary[:n_boundary] = True
-    quads = np.concatenate(all_quads)
-    edge_nodes = {e: model.edges[e].nodes for e in eids if model.edges[e].nodes is not None}
-    vertex_nodes = {v: vertex_nodes[v] for v in vids}
-    if failed or disc.orphans:
-        # faces that failed after their edges were placed, and edges re-placed by
-        # the repair, leave nodes no quad uses
-        points, quads, boundary, faces_out, edge_nodes, vertex_nodes = _compacted(
-            points, quads, boundary, faces_out, edge_nodes, vertex_nodes
-        )
-    out = QuadMesh(
-        points=points,
-        quads=quads,
-        face_ids=np.concatenate(all_fids),
-        node_sizes=_model_sizes(sf, points),
-        boundary=boundary,
-        faces=faces_out,
-        edge_nodes=edge_nodes,
-        vertex_nodes=vertex_nodes,
-        skipped_faces=dict(model.skipped),
-        failed_faces=failed,
-        surface_midpoints=_SurfaceMidpoints(
-            {
-                f: (model.faces[f].shape, model.faces[f].smap)
-                for f in faces_out
-                if model.faces[f].smap
-            }
-        ),
-        curve_midpoints=_EdgeMidpoints(
-            {e: (model.edges[e].shape, model.edges[e].params) for e in edge_nodes}
-        ),
+    out = mesh_brep(
+        model,
+        sf,
+        options,
+        errors=errors,
+        executor=executor,
+        workers=workers,
+        max_elements=max_elements,
+        progress=progress,
     )
     return out if order == 1 else out.elevated(serendipity=serendipity)
 
@@ -2213,7 +1419,7 @@ def estimate(shape_or_path, size, *, curved: bool = True) -> dict:
     return {
         "faces": len(model.faces),
         "skipped": len(model.skipped),
-        "quads": _estimate_elements(model, as_size_function(_user_size(size))),
+        "quads": estimate_elements(model, as_size_function(user_size(size))),
         "extent": (x1 - x0, y1 - y0, z1 - z0),
     }
 

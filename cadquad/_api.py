@@ -8,6 +8,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ._assemble import MeshBuilder
 from ._errors import CadquadError, MeshingError, TooManyElementsError
 from ._estimate import estimate_elements
 from ._face import FaceOptions, mesh_face_loops
@@ -307,9 +308,9 @@ def _poor_elements(P, Q, nb):
 def _mesh_polygons(
     polygons, sf, feature_angle, fopt, errors, thin_features=True, progress=None
 ) -> QuadMesh:
-    pts_all, quads_all, sizes_all, bnd_all = [], [], [], []
+    """Mesh each polygon on its own and assemble them into one QuadMesh (face 0)."""
+    build = MeshBuilder()
     edge_nodes, vertex_nodes, failed, curves = {}, {}, {}, {}
-    offset = 0
     if progress is not None:
         progress(0, len(polygons))
     for part, poly in enumerate(polygons):
@@ -324,40 +325,33 @@ def _mesh_polygons(
         finally:
             if progress is not None:
                 progress(part + 1, len(polygons))
-        nb = sum(len(lp) for lp in dom.loops)
-        bnd = np.zeros(len(P), dtype=bool)
-        bnd[:nb] = True
-        for ids, curve in zip(dom.curve_nodes, dom.curves):
-            edge_nodes[len(edge_nodes) + 1] = ids + offset
+        bnd = np.arange(len(P)) < sum(len(lp) for lp in dom.loops)
+        ids = build.add_nodes(P, boundary=bnd, sizes=h)
+        for nodes, curve in zip(dom.curve_nodes, dom.curves):
+            edge_nodes[len(edge_nodes) + 1] = ids[nodes]
             curves[len(edge_nodes)] = (curve.points, curve.node_s)
         for c in dom.corner_nodes:
-            vertex_nodes[len(vertex_nodes) + 1] = int(c + offset)
-        pts_all.append(P)
-        quads_all.append(Q + offset)
-        sizes_all.append(h)
-        bnd_all.append(bnd)
-        offset += len(P)
-    if not pts_all:
+            vertex_nodes[len(vertex_nodes) + 1] = int(ids[c])
+        build.add_quads(ids[Q], face_id=0)
+    if not build.count:
         raise MeshingError("no polygon could be meshed: " + "; ".join(failed.values()))
-    P = np.concatenate(pts_all)
-    Q = np.concatenate(quads_all)
-    bnd = np.concatenate(bnd_all)
+    P = build.points
+    # the planar input is one face: its parameter is the arc length along each curve
     edge_of = np.full(len(P), -1, dtype=np.int64)
     param = np.full(len(P), np.nan)
     for e, ids in edge_nodes.items():
         edge_of[ids] = e
         seg = np.linalg.norm(np.diff(P[ids], axis=0), axis=1)
         param[ids] = np.concatenate([[0.0], np.cumsum(seg)])
-    face = FaceMesh(
-        face_id=0, nodes=np.arange(len(P)), quads=Q, uv=P, edge_ids=edge_of, edge_params=param
+    build.faces[0] = FaceMesh(
+        face_id=0,
+        nodes=np.arange(len(P)),
+        quads=build.quads,
+        uv=P,
+        edge_ids=edge_of,
+        edge_params=param,
     )
-    return QuadMesh(
-        points=P,
-        quads=Q,
-        face_ids=np.zeros(len(Q), dtype=np.int64),
-        node_sizes=np.concatenate(sizes_all),
-        boundary=bnd,
-        faces={0: face},
+    return build.build(
         edge_nodes=edge_nodes,
         vertex_nodes=vertex_nodes,
         failed_faces=failed,

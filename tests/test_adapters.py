@@ -452,14 +452,14 @@ def test_errors_skip_lists_the_face_and_meshes_the_rest():
 def test_errors_skip_survives_kernel_failures_in_the_estimate_and_the_nodes(monkeypatch):
     """OCCT failing on one edge's nodes, or on a face's estimate, fails only those faces."""
     part = bd.Box(3, 2, 1)  # six faces; each edge is shared by two
-    real = ocp._place_edge
+    real = ocp._Curve.at_lengths
 
-    def place(edge, *args):
+    def place(curve, edge, s):
         if edge.eid == 1:
             raise cadquad.CADError("edge 1: OCCT failed placing its nodes (Standard_Failure)")
-        return real(edge, *args)
+        return real(curve, edge, s)
 
-    monkeypatch.setattr(ocp, "_place_edge", place)
+    monkeypatch.setattr(ocp._Curve, "at_lengths", place)
     with pytest.raises(cadquad.CADError, match="edge 1"):
         ocp.mesh_shape(part, 0.25)
     m = ocp.mesh_shape(part, 0.25, errors="skip")
@@ -774,14 +774,14 @@ def test_kernel_exception_in_a_face_is_a_cad_error(monkeypatch, where, doing):
 
 def test_kernel_exception_in_an_edge_is_a_cad_error(monkeypatch):
     part = bd.Box(2, 1, 1)
-    real = ocp._sample_curve
+    real = ocp._curve_kind
 
-    def flaky(edge, sf):
-        if edge.eid == 1:
+    def flaky(curve):
+        if curve.Edge().IsSame(ocp.edge_ids(part)[1]):
             _occt_failure()
-        return real(edge, sf)
+        return real(curve)
 
-    monkeypatch.setattr(ocp, "_sample_curve", flaky)
+    monkeypatch.setattr(ocp, "_curve_kind", flaky)
     with pytest.raises(cadquad.CADError, match="edge 1: OCCT failed sampling its curve"):
         ocp.mesh_shape(part, 0.25)
     m = ocp.mesh_shape(part, 0.25, errors="skip")

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import cadquad
+from cadquad import _brep as brep
 
 bd = pytest.importorskip("build123d")
 ocp = pytest.importorskip("cadquad.adapters.ocp")
@@ -75,7 +76,7 @@ def test_edge_far_shorter_than_h_is_graded_into():
         if len(ids) == 2 and np.linalg.norm(m.points[ids[0]] - m.points[ids[1]]) < 2 * e
     ]
     assert short, "the jog edges are meshed"
-    floor = max(e, h * ocp._SHORT_FLOOR)
+    floor = max(e, h * brep.SHORT_FLOOR)
     for k in short:
         for node in m.edge_nodes[k]:
             # every segment at the short edge's ends is graded down to about its cap,
@@ -153,12 +154,12 @@ def _arched_plate_with_slot():
 
 def test_crossing_boundary_gets_nodes_where_it_crosses(monkeypatch):
     part = _arched_plate_with_slot()
-    monkeypatch.setattr(ocp, "_SHORT", 0.0)  # no help from the short-edge caps
-    monkeypatch.setattr(ocp, "_REPAIR_ROUNDS", 0)
+    monkeypatch.setattr(brep, "SHORT", 0.0)  # no help from the short-edge caps
+    monkeypatch.setattr(brep, "REPAIR_ROUNDS", 0)
     raw = _mesh(part, 2.5, errors="skip")
     crossed = [f for f, msg in raw.failed_faces.items() if "self-intersecting" in msg]
     assert crossed, "the part reproduces a crossing discretization"
-    monkeypatch.setattr(ocp, "_REPAIR_ROUNDS", 5)
+    monkeypatch.setattr(brep, "REPAIR_ROUNDS", 5)
     m = _mesh(part, 2.5)
     _check_closed_valid(m, closed=False)  # the arcs are cylinders, skipped
     assert set(crossed) <= set(m.faces)
@@ -195,13 +196,13 @@ def _plate_with_spike():
 
 def test_failing_face_is_repaired_locally_across_shared_edges(monkeypatch, caplog):
     part, h = _plate_with_spike(), 1.5
-    monkeypatch.setattr(ocp, "_REPAIR_ROUNDS", 0)
+    monkeypatch.setattr(brep, "REPAIR_ROUNDS", 0)
     before = _mesh(part, h, errors="skip")
     bad = sorted(before.failed_faces)
     assert bad, "the part reproduces the invalid-quad failure"
     assert all("scaled Jacobian" in before.failed_faces[f] for f in bad)
     monkeypatch.undo()
-    with caplog.at_level(logging.WARNING, logger="cadquad.adapters.ocp"):
+    with caplog.at_level(logging.WARNING, logger="cadquad._brep"):
         after = _mesh(part, h)
     _check_closed_valid(after)
     assert set(bad) <= set(after.faces)
