@@ -44,7 +44,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cadquad._brep import _match, _tol, estimate_elements, mesh_brep, user_size
+from cadquad._brep import estimate_elements, mesh_brep
+from cadquad._brepface import match_points, tolerance
+from cadquad._edgenodes import user_size
 from cadquad._errors import CADError, CadquadError, DependencyError, GeometryError
 from cadquad._face import FaceOptions
 from cadquad._quadmesh import FaceMesh, QuadMesh
@@ -1176,11 +1178,13 @@ def mesh_shape(
         ``progress(done, total)``: called with ``done = 0`` once the faces
         to mesh are known, then as each face is done (meshed, copied or
         failed), in the calling thread.
+    options : FaceOptions, optional
+        The face options, passed whole to :func:`cadquad._face.mesh_face_loops`
+        for every face (what :func:`cadquad.mesh` gives).
     **face_options
-        Face options (``makeup``, ``smooth``, ``smooth_iterations``,
-        ``size_weight``, ``min_jacobian``, ``weights``, ...; see
-        :func:`cadquad.mesh`), passed to :func:`cadquad._face.mesh_face_loops`
-        as a ``FaceOptions``.
+        Or the flat face options (``makeup``, ``smooth``, ``smooth_iterations``,
+        ``size_weight``, ``min_jacobian``, ``weights``, ...; angles in degrees;
+        see :func:`cadquad.mesh`), made into one ``FaceOptions``.
 
     Returns
     -------
@@ -1289,7 +1293,7 @@ def attach(shape, mesh: QuadMesh, *, edges: bool = True):
                 rep = mesh.faces[written[key]]
                 m = _relative_transform(TopoDS.Face(fmap.FindKey(rep.face_id)), face)
                 moved = points[rep.nodes] @ m[:, :3].T + m[:, 3]
-                if _match(moved, points[fm.nodes], _tol(points)) is None:
+                if match_points(moved, points[fm.nodes], tolerance(points)) is None:
                     differ.append((fid, rep.face_id))
                 continue
             written[key] = fid
@@ -1367,7 +1371,7 @@ def _check_on_face(
 ) -> None:
     """Raise if a face's mesh nodes are not on that face: the mesh came from another shape."""
     scale = float(np.ptp(points, axis=0).max()) if len(points) else 1.0
-    tol = 1e-6 * scale + _tol(points)
+    tol = 1e-6 * scale + tolerance(points)
     why = None
     if frame is None and not curved:
         why = "is not planar here"

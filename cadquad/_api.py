@@ -146,6 +146,9 @@ def mesh(
         raise ValueError(f"errors must be 'raise' or 'skip', got {errors!r}")
     if order not in (1, 2):
         raise ValueError(f"order must be 1 or 2, got {order!r}")
+    # the options are checked, and their angles turned to radians, once: both paths
+    # pass the FaceOptions down whole
+    fopt = face_options(**options)
     if _is_cad(geometry):
         from .adapters import ocp
 
@@ -161,9 +164,8 @@ def mesh(
             order=order,
             serendipity=serendipity,
             curved=curved,
-            **options,
+            options=fopt,
         )
-    fopt = face_options(**options)
     polygons = parse_geometry(geometry)
     sf = as_size_function(size)
     est = estimate_elements(polygons, sf)

@@ -36,7 +36,7 @@ class MeshBuilder:
     >>> b.add_quads(ids[[0, 1, 2, 3]][None, :], face_id=0)
     >>> m = b.build(node_sizes=lambda p: np.ones(len(p)))
     >>> m.points.shape, m.quads.tolist(), m.boundary.all()
-    ((4, 2), [[0, 1, 2, 3]], np.True_)
+    ((4, 3), [[0, 1, 2, 3]], np.True_)
     """
 
     def __init__(self):

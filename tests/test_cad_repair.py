@@ -16,6 +16,7 @@ import pytest
 
 import cadquad
 from cadquad import _brep as brep
+from cadquad import _edgenodes as edgenodes
 
 bd = pytest.importorskip("build123d")
 ocp = pytest.importorskip("cadquad.adapters.ocp")
@@ -76,7 +77,7 @@ def test_edge_far_shorter_than_h_is_graded_into():
         if len(ids) == 2 and np.linalg.norm(m.points[ids[0]] - m.points[ids[1]]) < 2 * e
     ]
     assert short, "the jog edges are meshed"
-    floor = max(e, h * brep.SHORT_FLOOR)
+    floor = max(e, h * edgenodes.SHORT_FLOOR)
     for k in short:
         for node in m.edge_nodes[k]:
             # every segment at the short edge's ends is graded down to about its cap,
@@ -154,7 +155,7 @@ def _arched_plate_with_slot():
 
 def test_crossing_boundary_gets_nodes_where_it_crosses(monkeypatch):
     part = _arched_plate_with_slot()
-    monkeypatch.setattr(brep, "SHORT", 0.0)  # no help from the short-edge caps
+    monkeypatch.setattr(edgenodes, "SHORT", 0.0)  # no help from the short-edge caps
     monkeypatch.setattr(brep, "REPAIR_ROUNDS", 0)
     raw = _mesh(part, 2.5, errors="skip")
     crossed = [f for f, msg in raw.failed_faces.items() if "self-intersecting" in msg]

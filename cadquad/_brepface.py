@@ -1,0 +1,259 @@
+"""A CAD face's part of the B-rep pipeline, without a kernel (issue 14; see :mod:`cadquad._brep`).
+
+- :func:`face_loops` and :func:`orient_loops`: a face's boundary loops of global
+  node ids, in its plane frame or, for a curved face, in its flattening
+  through the pcurves (``face.pcurve_uv``), outer loop first and
+  counter-clockwise;
+- :func:`validate_loops`, :func:`crossings`, :func:`trouble`: the checks of the
+  discretized loops, and where the repair should refine after a failure;
+- :func:`mesh_face_job`: one face through :func:`cadquad._face.mesh_face_loops`
+  (picklable, for worker processes);
+- :func:`on_surface`: a curved face's flat mesh put on its surface and checked
+  in its tangent planes;
+- :func:`transfer`: a representative face's mesh moved onto a located copy.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+
+import numpy as np
+
+from ._edgenodes import PlaneMap
+from ._errors import CadquadError, GeometryError, MeshingError
+from ._face import FaceOptions
+from ._sizes import SizeFunction
+from ._topology import boundary_loops
+
+log = logging.getLogger("cadquad._brep")
+
+
+# --------------------------------------------------------------------------------------
+# faces: loops, checks, trouble spots
+# --------------------------------------------------------------------------------------
+def to_model(face, xy) -> np.ndarray:
+    """Model-space points of a face's plane (or flat) coordinates ``(K, 2)``."""
+    if face.smap is None:
+        return PlaneMap(face.origin, face.x_axis, face.y_axis)(xy)
+    return face.surface_points(face.smap.uv(xy))
+
+
+def face_loops(model, face):
+    """Per wire: [global node ids, edge id per node, curve parameter per node]
+    (:func:`cadquad._topology.boundary_loops` on the edges' nodes)."""
+    eids = {e for w in face.wires for e, _ in w}
+    return boundary_loops(
+        face.wires,
+        {e: model.edges[e].nodes for e in eids},
+        {e: model.edges[e].params for e in eids},
+    )
+
+
+def _signed_area(uv):
+    x, y = uv[:, 0], uv[:, 1]
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
+
+
+def orient_loops(model, face, loops, points):
+    """Map loops to the face frame (a curved face: to its flat plane, through each
+    node's pcurve); outer loop (largest area) first and CCW, holes CW."""
+    frame_uv = []
+    for w, (ids, _eids, params) in enumerate(loops):
+        if face.smap is not None:
+            counts = [len(model.edges[e].nodes) - 1 for e, _ in face.wires[w]]
+            frame_uv.append(face.smap.flat(face.pcurve_uv(w, counts, params)))
+            continue
+        d = points[ids] - face.origin
+        uv = np.column_stack([d @ face.x_axis, d @ face.y_axis])
+        frame_uv.append(uv)
+    areas = [_signed_area(uv) for uv in frame_uv]
+    outer = int(np.argmax(np.abs(areas)))
+    order = [outer] + [k for k in range(len(loops)) if k != outer]
+    out = []
+    for rank, k in enumerate(order):
+        ids, eids, params = loops[k]
+        uv = frame_uv[k]
+        want_ccw = rank == 0
+        if (areas[k] > 0) != want_ccw:
+            log.debug("face %d: loop %d walked against the face orientation", face.fid, k + 1)
+            # reverse, keeping the first node first
+            rev = np.concatenate([[0], np.arange(len(ids) - 1, 0, -1)])
+            ids, eids, params, uv = ids[rev], eids[rev], params[rev], uv[rev]
+        out.append((ids, eids, params, uv))
+    return out
+
+
+def validate_loops(face, loops_uv):
+    import shapely
+
+    polys = [shapely.Polygon(uv) for uv in loops_uv]
+    outer = shapely.Polygon(loops_uv[0], holes=loops_uv[1:])
+    if all(p.is_valid for p in polys) and outer.is_valid and outer.area > 0:
+        return
+    why = shapely.is_valid_reason(outer)
+    for k, p in enumerate(polys):
+        if not p.is_valid:
+            why = f"wire {k + 1}: {shapely.is_valid_reason(p)}"
+            break
+    raise GeometryError(
+        f"face {face.fid}: the boundary is self-intersecting or its holes overlap ({why}); "
+        "if the CAD face is valid, a smaller size along its edges may help"
+    )
+
+
+def crossings(loops_uv) -> np.ndarray:
+    """Where discretized loops cross or touch themselves or each other, (K, 2)."""
+    import shapely
+
+    rings = [shapely.LineString(np.vstack([uv, uv[:1]])) for uv in loops_uv]
+    found = []
+    # noding the rings adds a vertex at every crossing that is no input node
+    nodes = shapely.get_coordinates(shapely.union_all(rings))
+    known = {tuple(p) for p in np.concatenate(loops_uv).tolist()}
+    found += [p for p in nodes.tolist() if tuple(p) not in known]
+    # touching at a node: GEOS names the place
+    polys = [shapely.Polygon(uv) for uv in loops_uv]
+    polys.append(shapely.Polygon(loops_uv[0], holes=loops_uv[1:]))
+    for p in polys:
+        m = re.search(r"\[([-+0-9.eE]+) ([-+0-9.eE]+)", shapely.is_valid_reason(p))
+        if m:
+            found.append([float(m.group(1)), float(m.group(2))])
+    return np.array(found, dtype=np.float64).reshape(-1, 2)
+
+
+def trouble(model, face, exc, points) -> np.ndarray | None:
+    """Model-space points to refine around after ``exc`` on ``face`` (K, 3), or None.
+
+    None: refining cannot help (a CAD face whose own wire crosses itself).
+    """
+    where = getattr(exc, "where", None)
+    if where is not None and len(where):
+        return to_model(face, np.asarray(where, dtype=np.float64)[:, :2])
+    ids = np.concatenate([model.edges[e].nodes for w in face.wires for e, _ in w])
+    if "self-intersecting" in str(exc):
+        if not face.is_valid():
+            return None  # the CAD face itself crosses itself: no size can help
+        spots = crossings(
+            [uv for *_, uv in orient_loops(model, face, face_loops(model, face), points)]
+        )
+        if len(spots):
+            return to_model(face, spots)
+    return points[ids]  # nothing more precise: the whole boundary of the face
+
+
+def face_error(fid, exc) -> CadquadError:
+    """``exc`` as a CadquadError whose message starts with the face."""
+    cls = type(exc) if isinstance(exc, CadquadError) else GeometryError
+    msg = str(exc)
+    if not msg.startswith(f"face {fid}"):
+        msg = f"face {fid}: {msg}"
+    try:
+        return cls(msg)
+    except Exception:  # pragma: no cover - an error class with another signature
+        return GeometryError(msg)
+
+
+# --------------------------------------------------------------------------------------
+# meshing a face, putting it on its surface, moving it onto a copy
+# --------------------------------------------------------------------------------------
+def mesh_face_job(job):
+    """Mesh one face (runs in a worker process when an executor is given)."""
+    from ._face import mesh_face_loops
+
+    fid, loops_uv, size, to_model, options = job
+    try:
+        # a curved face's size (a FlatSize) maps its flat plane to the model itself
+        sf = SizeFunction(size, to_model=to_model)
+        result = mesh_face_loops(loops_uv, sf, options=options)
+        pts, quads = result[0], result[1]
+        return fid, np.asarray(pts, dtype=np.float64), np.asarray(quads, dtype=np.int64), None
+    except CadquadError as exc:
+        return fid, None, None, exc
+
+
+def on_surface(face, loops, points, fid, pts2d, quads, exc):
+    """A curved face's flat mesh put on its surface, checked there.
+
+    The interior nodes go to the surface point of their ``(u, v)``; the
+    quads turn to face the outward normal. Each corner's scaled Jacobian is
+    measured in the tangent plane at the quad's centre (the surface normal
+    there, facing out of the face): the flat mesh is valid, but a flattening
+    that distorts, or a quad spanning a large turn of the surface, could
+    fold it on the part. A fold is returned as a MeshingError at the bad
+    quads, so that the repair refines there like for any other failure.
+
+    Returns ``(fid, pts2d, quads, exc)`` and ``(interior points, quads, normals)``.
+    """
+    nb = sum(len(ids) for ids, *_ in loops)
+    smap = face.smap
+    inner = face.surface_points(smap.uv(pts2d[nb:]))
+    if face.flip:
+        quads = np.ascontiguousarray(quads[:, ::-1])
+    centre = pts2d[quads].mean(axis=1)
+    normals = face.surface_normals(smap.uv(centre))
+    b_pts = points[np.concatenate([ids for ids, *_ in loops])]
+    P = np.vstack([b_pts, inner])
+    Q = P[quads]
+    e1 = np.roll(Q, -1, axis=1) - Q
+    e2 = np.roll(Q, 1, axis=1) - Q
+    l1, l2 = np.linalg.norm(e1, axis=2), np.linalg.norm(e2, axis=2)
+    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+    tiny = 1e-12 * (1.0 + float(np.abs(P).max()))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sj = cr / (l1 * l2)
+    bad = ~((sj > 0) & (l1 > tiny) & (l2 > tiny)).all(axis=1)
+    if bad.any():
+        err = MeshingError(
+            f"face {face.fid}: {int(bad.sum())} quad(s) fold over on the {smap.kind} surface "
+            f"(laid out as {smap.layout}, distortion {smap.distortion:.3g})",
+            where=centre[bad],
+        )
+        return (fid, None, None, err), None
+    return (fid, pts2d, quads, None), (inner, quads, normals)
+
+
+def match_points(a: np.ndarray, b: np.ndarray, tol: float):
+    """Index into ``b`` of each row of ``a`` (equal within ``tol``), or None."""
+    if len(a) != len(b):
+        return None
+    where = {tuple(k): i for i, k in enumerate(np.round(b / tol).astype(np.int64).tolist())}
+    perm = [where.get(tuple(k), -1) for k in np.round(a / tol).astype(np.int64).tolist()]
+    perm = np.array(perm, dtype=np.int64)
+    if (perm < 0).any() or len(np.unique(perm)) != len(perm):
+        return None
+    return perm
+
+
+def tolerance(points: np.ndarray) -> float:
+    return 1e-9 * (1.0 + float(np.abs(points).max())) if len(points) else 1e-9
+
+
+def transfer(model, rep_fid, fid, prepared, rep_pts2d, rep_quads, points):
+    """The representative's mesh moved onto a congruent member face, or None."""
+    rep, mem = model.faces[rep_fid], model.faces[fid]
+    m = model.relative_transform(rep_fid, fid)
+    rot, shift = m[:, :3], m[:, 3]
+    rep_ids = np.concatenate([ids for ids, *_ in prepared[rep_fid]])
+    mem_ids = np.concatenate([ids for ids, *_ in prepared[fid]])
+    perm = match_points(points[rep_ids] @ rot.T + shift, points[mem_ids], tolerance(points))
+    if perm is None:
+        return None
+    nb = len(rep_ids)
+    inner = PlaneMap(rep.origin, rep.x_axis, rep.y_axis)(rep_pts2d[nb:]) @ rot.T + shift
+    d = inner - mem.origin
+    inner_uv = np.column_stack([d @ mem.x_axis, d @ mem.y_axis])
+    local = np.concatenate([perm, nb + np.arange(len(inner))])
+    quads = local[rep_quads]
+    if float(np.dot(rot @ rep.normal, mem.normal)) < 0:
+        quads = quads[:, ::-1]  # the copy faces the other way (a REVERSED instance)
+    uv = np.vstack([np.concatenate([uv for *_, uv in prepared[fid]]), inner_uv])
+    return uv, np.ascontiguousarray(quads)
+
+
+def compiled_options(fopt: FaceOptions | None) -> FaceOptions:
+    """``fopt`` with the compiled kernels unless the caller chose (same quads, faster)."""
+    from dataclasses import replace
+
+    fopt = fopt or FaceOptions()
+    return fopt if fopt.compiled is not None else replace(fopt, compiled=True)

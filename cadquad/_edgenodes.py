@@ -1,0 +1,330 @@
+"""The CAD edges' nodes, without a kernel: sampling, counts with global parity, placement,
+and the size caps of the repair (issue 14; part of the pipeline of :mod:`cadquad._brep`).
+
+Each CAD edge is sampled once by arc length against the size field in model
+space (eq. 23 of the paper: ``h`` linear between samples), through the
+curve sampler of the adapter (``model.curve(eid)``, see the protocol in
+:mod:`cadquad._brep`); its nodes are placed by size (eq. 25, 26,
+``cadquad._boundary``) for the segment counts that
+:class:`Discretization` made even on every face (``cadquad._parity``).
+The size is capped around CAD edges far shorter than it (issue 17) and,
+in the repair rounds, around the trouble spots of faces that failed; every
+edge a cap reaches is re-sampled and re-placed for every face on it.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+
+from ._boundary import inverse_size_integral, place_by_size, segment_counts
+from ._errors import CADError, GeometryError
+from ._parity import fix_global_parity
+from ._sizes import SizeFunction
+from ._topology import faces_using, incidence, open_wire
+
+__all__ = ["Discretization", "PlaneMap", "model_sizes", "sample_edge", "user_size"]
+
+_SAMPLE_FIRST = 33  # first, size-blind sampling of a curve
+_SAMPLE_PER_H = 4.0  # then samples at most h / 4 apart, as cadquad._boundary.sample_polyline
+_SAMPLE_MAX = 20_000
+
+#: a CAD edge shorter than this times the size caps the size around it at its length
+#: (faces with an edge under 0.1 h failed 20x as often as those above 0.2 h; capping
+#: up to 0.25 h also graded faces that never failed, at up to 2.5x the time)
+SHORT = 0.1
+#: ... but never below this fraction of the size: a tiny CAD edge (a modelling
+#: artefact far below h) is one segment beside segments of h / 32, not a cascade
+SHORT_FLOOR = 1.0 / 32.0
+#: a planar face whose area is below this times h^2 is a sliver (reported)
+SLIVER = 1e-3
+#: toggle cost added to the edges a repair round did not touch (keeps parity local)
+_FIXED_COST = 1e3
+#: trouble spots kept per face and round (each is a cap every size query evaluates)
+_MOST_SPOTS = 64
+
+
+# --------------------------------------------------------------------------------------
+# sizes in model space
+# --------------------------------------------------------------------------------------
+class PlaneMap:
+    """Plane coordinates -> model space; picklable so faces can go to worker processes."""
+
+    def __init__(self, origin, x_axis, y_axis):
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.x_axis = np.asarray(x_axis, dtype=np.float64)
+        self.y_axis = np.asarray(y_axis, dtype=np.float64)
+
+    def __call__(self, uv):
+        uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+        return self.origin + uv[:, :1] * self.x_axis + uv[:, 1:2] * self.y_axis
+
+
+class _Gather:
+    """A to_model map that returns given model points (lets SizeFunction validate 3-D calls)."""
+
+    def __init__(self, points):
+        self.points = points
+
+    def __call__(self, _uv):
+        return self.points
+
+
+def model_sizes(sf: SizeFunction, points: np.ndarray) -> np.ndarray:
+    """Sizes at model-space points ``(K, 3)``, validated like every other size call."""
+    if sf.constant is not None:
+        return np.full(len(points), sf.constant)
+    if len(points) == 0:
+        return np.zeros(0)
+    return SizeFunction(sf.size, to_model=_Gather(points))(np.zeros((len(points), 2)))
+
+
+def user_size(size):
+    """The user-level size spec (what a worker process rebuilds its SizeFunction from)."""
+    return size.size if isinstance(size, SizeFunction) else size
+
+
+# --------------------------------------------------------------------------------------
+# topology and edges
+# --------------------------------------------------------------------------------------
+def wires_of(faces) -> dict[int, list]:
+    return {f: face.wires for f, face in faces.items()}
+
+
+def check_wires(model, face):
+    """Raise GeometryError for an open wire (consecutive edges not sharing a vertex)."""
+    ends = {e: (model.edge(e).v_first, model.edge(e).v_last) for w in face.wires for e, _ in w}
+    why = open_wire(face.wires, ends)
+    if why is not None:
+        raise GeometryError(f"face {face.fid}: {why}")
+
+
+def sample_edge(model, edge, sf: SizeFunction):
+    """Arc-length samples of the true curve and the size there (eq. 23: h linear between).
+
+    Returns the curve sampler the nodes are placed with (:func:`place_edge`).
+    """
+    curve = model.curve(edge.eid)
+    edge.length = float(curve.length)
+    if edge.length <= 0:
+        raise GeometryError(f"edge {edge.eid} has zero length")
+
+    def at(count):
+        s, u, pts = curve.samples(count)
+        return s, u, pts, model_sizes(sf, pts)
+
+    if sf.constant is not None:
+        # the size is known without looking: sample once, as densely as it needs
+        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / sf.constant) + 1))
+        s, u, pts, h = at(max(want, _SAMPLE_FIRST))
+    else:
+        s, u, pts, h = at(_SAMPLE_FIRST)
+        want = int(min(_SAMPLE_MAX, math.ceil(_SAMPLE_PER_H * edge.length / h.min()) + 1))
+        if want > _SAMPLE_FIRST:
+            s, u, pts, h = at(want)
+    edge.s, edge.u, edge.h, edge.samples = s, u, h, pts
+    edge.nstar = float(inverse_size_integral(s, h)[-1])
+    return curve
+
+
+def place_edge(model, edge, curve):
+    """The nodes of ``edge`` for its count ``edge.n`` (eq. 25, 26), the ends on its vertices."""
+    s_nodes = place_by_size(edge.s, edge.h, edge.n)
+    params, pts = curve.at_lengths(edge, s_nodes)
+    # the end nodes are the vertices, shared with every other edge that meets there
+    pts[0] = model.vertex_point(edge.v_first)
+    pts[-1] = model.vertex_point(edge.v_last)
+    edge.params, edge.points = params, pts
+
+
+def thin_spots(pts: np.ndarray, vals: np.ndarray, most: int = _MOST_SPOTS):
+    """One point per cell of half its cap (trouble spots come by the thousand).
+
+    The cells grow until at most ``most`` points are left: the cap then
+    keeps its value at the kept points, and about ``rate * cell`` more
+    between them, which the next round corrects where it matters.
+    """
+    cell = 0.5
+    while True:
+        key = np.column_stack(
+            [np.floor(pts / (cell * vals[:, None])), np.floor(2 * np.log2(vals))[:, None]]
+        )
+        _, first = np.unique(key, axis=0, return_index=True)
+        if len(first) <= most:
+            first = np.sort(first)
+            return pts[first], vals[first]
+        cell *= 1.5
+
+
+class Discretization:
+    """The CAD edges' nodes, placed once for all faces and re-placed by the repair.
+
+    Why one object: a face cannot change its boundary on its own (its edges
+    are shared), so every size reduction goes through the model-space size
+    field here, and every edge it reaches is re-sampled, re-counted (with the
+    global parity restricted, as far as possible, to the re-sampled edges) and
+    re-placed for every face that uses it. Old interior node ids of a
+    re-placed edge are left unused (``orphans``) and compacted away at the end.
+    """
+
+    def __init__(self, model, eids, curves, mins, sf: SizeFunction, user_size):
+        self.model, self.eids, self.curves, self.mins = model, list(eids), curves, mins
+        self.sf, self.user_size = sf, user_size
+        self.col = {e: k for k, e in enumerate(self.eids)}
+        edges = [model.edges[e] for e in self.eids]
+        self.h_max = (
+            sf.constant if sf.constant is not None else 2.0 * max(float(e.h.max()) for e in edges)
+        )
+        self.lo = np.array([e.samples.min(0) for e in edges]).reshape(-1, 3)
+        self.hi = np.array([e.samples.max(0) for e in edges]).reshape(-1, 3)
+        self.cap_pts, self.cap_vals = np.zeros((0, 3)), np.zeros(0)
+        self.field = None  # the ModelCaps once there is a cap
+        self.vids = sorted({v for e in edges for v in (e.v_first, e.v_last)})
+        self.vertex_nodes = {v: k for k, v in enumerate(self.vids)}
+        self.points = [np.array([model.vertex_point(v) for v in self.vids]).reshape(-1, 3)]
+        self.next_id = len(self.vids)
+        self.n = None
+        self.orphans = 0
+        self.repaired: set[int] = set()
+        self._array = None
+
+    # -- the size field --------------------------------------------------------
+    def add_caps(self, pts, vals) -> list[int]:
+        """Cap the size at ``pts``; re-sample and return the edges it reached."""
+        from ._modelcaps import ModelCaps
+
+        pts, vals = thin_spots(np.asarray(pts).reshape(-1, 3), np.asarray(vals), most=10**9)
+        new = ModelCaps(self.user_size, pts, vals, self.h_max)
+        self.cap_pts = np.concatenate([self.cap_pts, pts])
+        self.cap_vals = np.concatenate([self.cap_vals, vals])
+        self.field = ModelCaps(self.user_size, self.cap_pts, self.cap_vals, self.h_max)
+        self.sf = SizeFunction(self.field)
+        reached = []
+        for k, eid in enumerate(self.eids):
+            if not len(new.near(self.lo[k], self.hi[k]).caps):
+                continue
+            edge = self.model.edges[eid]
+            if (model_sizes(self.sf, edge.samples) < edge.h * (1 - 1e-9)).any():
+                self.curves[eid] = sample_edge(self.model, edge, self.sf)
+                self.lo[k], self.hi[k] = edge.samples.min(0), edge.samples.max(0)
+                reached.append(eid)
+        return reached
+
+    def face_size(self, face, loops):
+        """The size a face is meshed with: the user's, or the caps that reach it."""
+        if self.field is None:
+            return self.user_size
+        if face.smap is not None:
+            # the caps that reach the face's own box (it bulges out of its edges' box)
+            near = self.field.near(*face.box())
+            return near if len(near.caps) else self.user_size
+        pts = self.point_array()[np.concatenate([ids for ids, *_ in loops])]
+        near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
+        return self.user_size if near is None else near
+
+    def cap_short_edges(self):
+        """Cap the size around CAD edges far shorter than it, and report slivers.
+
+        A CAD edge of length ``L`` much below ``h`` gets one segment, and its
+        faces a segment ``L`` beside segments ``h``: splitting lines from there
+        make needle elements, which is where most planar faces failed. The
+        size is capped at ``max(L, h / 32)`` at its points and graded away at
+        the thin-feature rate, so the edges around it (on every face that
+        shares them) are graded down towards it. A sliver face (area below
+        ``1e-3 h^2``) is meshed with what its edges give it (no cap from its
+        width, which would grade its neighbours down to nothing) and reported.
+        """
+        pts, vals = [], []
+        for eid in self.eids:
+            edge = self.model.edges[eid]
+            h = float(edge.h.min())
+            if edge.length < SHORT * h:
+                take = edge.samples[[0, len(edge.samples) // 2, -1]]
+                pts.append(take)
+                vals.append(np.full(3, max(edge.length, SHORT_FLOOR * h)))
+        slivers = []
+        for fid, face in self.model.faces.items():
+            h = min(float(self.model.edges[e].h.min()) for w in face.wires for e, _ in w)
+            if abs(face.area) < SLIVER * h * h and face.is_valid():
+                slivers.append(f"face {fid} (area {face.area:.3g}, {face.area / h**2:.2g} h^2)")
+        if slivers:
+            warnings.warn(
+                "sliver face(s) far below the element size, meshed with the fewest quads "
+                "their edges allow: " + ", ".join(slivers),
+                stacklevel=4,
+            )
+        if pts:
+            self.add_caps(np.concatenate(pts), np.concatenate(vals))
+
+    # -- counts and nodes ------------------------------------------------------
+    def _uses(self):
+        return incidence(wires_of(self.model.faces), self.col)
+
+    def counts(self, free=None) -> np.ndarray:
+        """Segment counts with even faces; after a repair only ``free`` edges change if they can."""
+        from ._parity import face_totals, toggle_costs, toggle_edges
+
+        nstar = np.array([self.model.edges[e].nstar for e in self.eids])
+        minimum = np.array([self.mins[e] for e in self.eids])
+        n_faces, use_face, use_edge = self._uses()
+        if free is None:
+            n = segment_counts(nstar, minimum)
+            return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
+        loose = np.zeros(len(self.eids), dtype=bool)
+        loose[[self.col[e] for e in free]] = True
+        n = self.n.copy()
+        n[loose] = segment_counts(nstar[loose], minimum[loose])
+        odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
+        if odd.any():
+            cost, step = toggle_costs(n, nstar, minimum)
+            cost = cost + np.where(loose, 0.0, _FIXED_COST)
+            toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
+            n = n + np.where(toggles, step, 0)
+        return n
+
+    def place(self, n, eids, on_error=None):
+        """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
+        an edge the kernel could not place nodes on (``errors="skip"``), instead of raising."""
+        self.n = np.asarray(n, dtype=np.int64)
+        for eid in eids:
+            edge = self.model.edges[eid]
+            if edge.nodes is not None:
+                self.orphans += len(edge.nodes) - 2
+            edge.n = int(self.n[self.col[eid]])
+            try:
+                place_edge(self.model, edge, self.curves[eid])
+            except CADError as exc:
+                if on_error is None:
+                    raise
+                on_error(eid, exc)
+                edge.nodes = None
+                continue
+            inner = np.arange(self.next_id, self.next_id + edge.n - 1)
+            self.next_id += edge.n - 1
+            edge.nodes = np.concatenate(
+                [[self.vertex_nodes[edge.v_first]], inner, [self.vertex_nodes[edge.v_last]]]
+            ).astype(np.int64)
+            self.points.append(edge.points[1:-1])
+        self._array = None
+
+    def point_array(self) -> np.ndarray:
+        if self._array is None:
+            self._array = np.concatenate(self.points)
+        return self._array
+
+    # -- the repair --------------------------------------------------------------
+    def repair(self, spots) -> set[int]:
+        """Halve the size around ``spots`` (model space); the edges whose nodes changed."""
+        spots = [thin_spots(p, 0.5 * model_sizes(self.sf, p)) for p in spots]
+        pts = np.concatenate([p for p, _ in spots])
+        reached = self.add_caps(pts, np.concatenate([v for _, v in spots]))
+        if not reached:
+            return set()
+        old = self.n
+        n = self.counts(reached)
+        changed = set(reached) | {e for e in self.eids if n[self.col[e]] != old[self.col[e]]}
+        self.place(n, sorted(changed))
+        self.repaired |= set(faces_using(wires_of(self.model.faces), changed))
+        return changed
