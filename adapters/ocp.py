@@ -423,8 +423,6 @@ class _Face:
     x_axis: np.ndarray
     y_axis: np.ndarray
     normal: np.ndarray
-    reversed_v: bool  # our v is minus the surface's v (REVERSED face or left-handed frame)
-    is_plane: bool  # a true Geom_Plane: plane coordinates are the surface (u, v)
     wires: list = field(default_factory=list)  # per wire: list of (edge id, forward?)
     area: float = 0.0
     # a curved face: its flattening (cadquad._surface) and, per wire, the edges as the
@@ -439,6 +437,35 @@ class _Face:
 
     def surface_normals(self, uv) -> np.ndarray:
         return _surface_normals(self.shape, uv)
+
+    def surface_derivatives(self, uv):
+        """First derivatives ``(S_u, S_v)`` of the surface at ``uv``, each ``(K, 3)``
+        (the surface's own parametrization; the face's orientation not applied)."""
+        from OCP.gp import gp_Vec
+
+        with _kernel_guard("evaluating its surface", f"face {self.fid}"):
+            surf = BRepAdaptor_Surface(self.shape, False)
+            p, a, b = gp_Pnt(), gp_Vec(), gp_Vec()
+            du, dv = np.zeros((len(uv), 3)), np.zeros((len(uv), 3))
+            for k, (x, y) in enumerate(np.asarray(uv, dtype=np.float64).tolist()):
+                surf.D1(x, y, p, a, b)
+                du[k] = a.X(), a.Y(), a.Z()
+                dv[k] = b.X(), b.Y(), b.Z()
+        return du, dv
+
+    def project(self, points) -> np.ndarray:
+        """Surface ``(u, v)`` of the surface points nearest to model ``points`` (K, 3)."""
+        from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+
+        with _kernel_guard("projecting points on its surface", f"face {self.fid}"):
+            surf = BRep_Tool.Surface_s(self.shape)
+            out = np.zeros((len(points), 2))
+            for k, (x, y, z) in enumerate(np.asarray(points, dtype=np.float64).tolist()):
+                proj = GeomAPI_ProjectPointOnSurf(gp_Pnt(x, y, z), surf)
+                if proj.NbPoints() == 0:
+                    raise CADError(f"face {self.fid}: no projection of ({x:.6g}, {y:.6g}, {z:.6g})")
+                out[k] = proj.LowerDistanceParameters()
+        return out
 
     def pcurve_uv(self, loop: int, counts, params) -> np.ndarray:
         """Surface ``(u, v)`` of a loop's nodes, from the pcurves of the edges as the wire
@@ -772,16 +799,14 @@ class _Model:
             if smap is not None:
                 zero = np.zeros(3)
                 self.faces[fid] = _Face(
-                    fid, face, zero, zero, zero, zero, False, False, area=props.Mass(), smap=smap
+                    fid, face, zero, zero, zero, zero, area=props.Mass(), smap=smap
                 )
                 # quads counter-clockwise in the flat plane face the surface normal
                 # if the flattening keeps (u, v)'s orientation
                 self.faces[fid].flip = (smap.orientation() < 0) != (face.Orientation() == _REVERSED)
                 continue
-            origin, x_axis, y_axis, normal, flip, is_plane = frame
-            self.faces[fid] = _Face(
-                fid, face, origin, x_axis, y_axis, normal, flip, is_plane, area=props.Mass()
-            )
+            origin, x_axis, y_axis, normal, _flip, _is_plane = frame
+            self.faces[fid] = _Face(fid, face, origin, x_axis, y_axis, normal, area=props.Mass())
         where = f"{self.source}: " if self.source else ""
         if (
             not self.faces

@@ -56,6 +56,11 @@ adapter. Ids are ints (1-based in the OCP adapter); arrays are float64.
     curved face whose flat plane's counter-clockwise is clockwise about its
     outward normal. Evaluators: ``surface_points(uv) -> (K, 3)`` and
     ``surface_normals(uv) -> (K, 3)`` (outward) at surface parameters;
+    ``surface_derivatives(uv) -> (S_u, S_v)``, each ``(K, 3)``, and
+    ``project(points) -> (K, 2)``, the ``(u, v)`` of the nearest surface
+    points (the first fundamental form and the placement of interior nodes
+    on the surface that issue 14's curved-face meshing asks for; the
+    flattenings of ``cadquad._surface`` need neither);
     ``pcurve_uv(wire, counts, params) -> (K, 2)``, the surface ``(u, v)`` of a
     loop's nodes on the curves of the face (``counts[k]`` nodes of the wire's
     ``k``-th edge use, its last one left out; a seam's two uses lie on its two

@@ -801,3 +801,38 @@ def test_python_errors_are_not_disguised_as_kernel_errors(monkeypatch):
     monkeypatch.setattr(ocp, "_plane_frame", buggy)
     with pytest.raises(AttributeError, match="a cadquad bug"):
         ocp.mesh_shape(bd.Box(1, 1, 1), 0.5, errors="skip")
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: bd.Pos(1, 2, 3) * bd.Cylinder(2, 3),
+        lambda: bd.Rot(20, 30, 0) * bd.Cone(2, 1, 3),
+        lambda: bd.Torus(3, 1),
+    ],
+    ids=["cylinder", "cone", "torus"],
+)
+def test_face_evaluators_of_the_brep_protocol(make):
+    """The evaluators cadquad._brep may ask of a face: points, derivatives and normals
+    at (u, v), and the projection of a point back to (u, v), located shapes included."""
+    from OCP.BRepTools import BRepTools
+
+    model = ocp._Model(ocp.as_shape(make()))
+    model.classify()
+    curved = [f for f in model.faces.values() if f.smap is not None]
+    assert curved
+    for face in curved:
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(face.shape)
+        t = np.array([[0.3, 0.6], [0.8, 0.2], [0.55, 0.45]])
+        uv = np.column_stack([u0 + t[:, 0] * (u1 - u0), v0 + t[:, 1] * (v1 - v0)])
+        P = face.surface_points(uv)
+        np.testing.assert_allclose(face.surface_points(face.project(P)), P, atol=1e-9)
+        du, dv = face.surface_derivatives(uv)
+        e = 1e-6
+        for d, step in ((du, [e, 0]), (dv, [0, e])):
+            fd = (face.surface_points(uv + step) - face.surface_points(uv - step)) / (2 * e)
+            np.testing.assert_allclose(d, fd, atol=1e-6 * (1 + np.abs(fd).max()))
+        n = np.cross(du, dv)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        sign = -1 if face.shape.Orientation().name.endswith("REVERSED") else 1
+        np.testing.assert_allclose(face.surface_normals(uv), sign * n, atol=1e-12)
