@@ -1184,7 +1184,8 @@ def mesh_shape(
         halved in model space around the invalid quads or the crossing of
         its discretized boundary, the edges that reaches are re-placed for
         every face on them, and the faces whose loops changed are meshed
-        again (up to ``_REPAIR_ROUNDS`` rounds; see ``_Discretization``).
+        again (up to ``cadquad._brep.REPAIR_ROUNDS`` rounds; see
+        ``cadquad._edgenodes.Discretization``).
     executor : concurrent.futures.Executor, optional
         Meshes the faces in parallel once their boundaries are fixed; the
         result is identical to the serial one. A process pool needs a
