@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cadquad._brep import estimate_elements, mesh_brep
+from cadquad._brep import TESSELLATED, check_faces, estimate_elements, mesh_brep
 from cadquad._brepface import match_points, tolerance
 from cadquad._edgenodes import user_size
 from cadquad._errors import CADError, CadquadError, DependencyError, GeometryError
@@ -155,7 +155,6 @@ _SAMPLE_FIRST = 33  # first, size-blind sampling of a curve
 _SAMPLE_PER_H = 4.0  # then samples at most h / 4 apart, as cadquad._boundary.sample_polyline
 _SAMPLE_MAX = 20_000
 _GUARD_GRID = 12  # grid points per direction for the element-count estimate of a face
-_TESSELLATED = "tessellated face: no B-rep surface"
 
 
 # --------------------------------------------------------------------------------------
@@ -505,7 +504,7 @@ def _plane_frame(face):
     triangulation and no surface; every surface query would raise in OCCT.
     """
     if not BRep_Tool.IsGeometric_s(face):
-        return None, _TESSELLATED
+        return None, TESSELLATED
     surf = BRepAdaptor_Surface(face, False)
     stype = surf.GetType()
     is_plane = stype == GeomAbs_SurfaceType.GeomAbs_Plane
@@ -783,7 +782,7 @@ class _Model:
             try:
                 with _kernel_guard("reading its surface", f"face {fid}"):
                     frame, reason = _plane_frame(face)
-                    if frame is None and reason != _TESSELLATED and curved:
+                    if frame is None and reason != TESSELLATED and curved:
                         smap, reason = _surface_map(face)
                     if frame is not None or smap is not None:
                         props = GProp_GProps()
@@ -807,26 +806,7 @@ class _Model:
                 continue
             origin, x_axis, y_axis, normal, _flip, _is_plane = frame
             self.faces[fid] = _Face(fid, face, origin, x_axis, y_axis, normal, area=props.Mass())
-        where = f"{self.source}: " if self.source else ""
-        if (
-            not self.faces
-            and self.skipped
-            and all(r == _TESSELLATED for r in self.skipped.values())
-        ):
-            raise CADError(
-                f"{where}the shape holds no B-rep surfaces: its {len(self.skipped)} face(s) are "
-                "triangulations only (a mesh-only export); cadquad meshes B-rep faces"
-            )
-        if not self.faces and self.failed:
-            raise CADError(f"{where}no face could be meshed: {self.failed}")
-        if self.skipped:
-            listing = ", ".join(f"face {k}: {v}" for k, v in self.skipped.items())
-            warn(f"skipped {len(self.skipped)} face(s) cadquad cannot mesh: {listing}")
-        if not self.faces:
-            raise CADError(
-                f"{where}the shape has no face cadquad can mesh "
-                f"({len(self.skipped)} face(s) skipped)"
-            )
+        check_faces(self)
 
     def edge(self, eid) -> _Edge:
         if eid not in self.edges:
@@ -1473,7 +1453,7 @@ def describe(shape_or_path) -> list[dict]:
         with _kernel_guard("describing it", f"face {fid}"):
             frame, reason = _plane_frame(face)
             layout = "plane" if frame is not None else None
-            if frame is None and reason != _TESSELLATED:
+            if frame is None and reason != TESSELLATED:
                 smap, reason = _surface_map(face)
                 layout = None if smap is None else smap.layout
             if BRep_Tool.IsGeometric_s(face):

@@ -33,7 +33,9 @@ adapter. Ids are ints (1-based in the OCP adapter); arrays are float64.
     ``faces``: dict face id -> face, the faces to mesh (the driver removes
     those that fail); ``skipped`` and ``failed``: dict face id -> reason
     (faces not meshed: a surface kind without a flattening; the kernel
-    failed reading it); ``source``: the file read, or None;
+    failed reading it; :func:`check_faces` raises or warns on these once the
+    adapter has sorted them, :data:`TESSELLATED` the reason for a face that
+    is a triangulation only); ``source``: the file read, or None;
     ``edges``: dict edge id -> edge, filled by ``edge(eid)``, which reads
     one edge (raising :class:`GeometryError` for an edge without end
     vertices); ``vertex_point(vid) -> (3,)``;
@@ -116,13 +118,44 @@ from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeFunction
 from ._surface import flat_size
 from ._topology import faces_using, minimum_segments
+from ._warn import warn
 
-__all__ = ["mesh_brep", "estimate_elements"]
+__all__ = ["mesh_brep", "estimate_elements", "check_faces", "TESSELLATED"]
 
 log = logging.getLogger(__name__)
 
+#: the reason an adapter gives for a face that is a triangulation only (no B-rep surface)
+TESSELLATED = "tessellated face: no B-rep surface"
+
 #: rounds of local repair (size halved around the trouble) before a face is reported
 REPAIR_ROUNDS = 5
+
+
+# --------------------------------------------------------------------------------------
+# the faces an adapter classified
+# --------------------------------------------------------------------------------------
+def check_faces(model):
+    """Raise a CADError when ``model`` has no face to mesh, saying why; warn of skipped faces.
+
+    The adapter calls it once it has sorted the shape's faces into ``faces``,
+    ``skipped`` (with the reason; :data:`TESSELLATED` for a triangulation) and
+    ``failed`` (the kernel failed reading it).
+    """
+    where = f"{model.source}: " if model.source else ""
+    if not model.faces and model.skipped and all(r == TESSELLATED for r in model.skipped.values()):
+        raise CADError(
+            f"{where}the shape holds no B-rep surfaces: its {len(model.skipped)} face(s) are "
+            "triangulations only (a mesh-only export); cadquad meshes B-rep faces"
+        )
+    if not model.faces and model.failed:
+        raise CADError(f"{where}no face could be meshed: {model.failed}")
+    if model.skipped:
+        listing = ", ".join(f"face {k}: {v}" for k, v in model.skipped.items())
+        warn(f"skipped {len(model.skipped)} face(s) cadquad cannot mesh: {listing}")
+    if not model.faces:
+        raise CADError(
+            f"{where}the shape has no face cadquad can mesh ({len(model.skipped)} face(s) skipped)"
+        )
 
 
 # --------------------------------------------------------------------------------------
