@@ -46,7 +46,7 @@ import numpy as np
 
 from cadquad._brep import TESSELLATED, check_faces, estimate_elements, mesh_brep
 from cadquad._brepface import match_points, tolerance
-from cadquad._edgenodes import user_size
+from cadquad._edgenodes import BrepEdge, user_size
 from cadquad._errors import CADError, CadquadError, DependencyError, GeometryError
 from cadquad._face import FaceOptions
 from cadquad._quadmesh import FaceMesh, QuadMesh
@@ -390,30 +390,6 @@ def edge_ids(shape) -> dict[int, TopoDS_Shape]:
 # --------------------------------------------------------------------------------------
 # topology: faces, wires, edge uses
 # --------------------------------------------------------------------------------------
-@dataclass
-class _Edge:
-    eid: int
-    shape: object  # TopoDS_Edge, FORWARD
-    v_first: int  # vertex ids at the first / last parameter
-    v_last: int
-    u_first: float
-    u_last: float
-    length: float = 0.0
-    s: np.ndarray | None = None  # arc-length samples
-    u: np.ndarray | None = None  # their curve parameters
-    h: np.ndarray | None = None  # sizes there
-    nstar: float = 0.0
-    n: int = 0
-    params: np.ndarray | None = None  # final node parameters (n + 1)
-    points: np.ndarray | None = None  # final node points (n + 1, 3)
-    nodes: np.ndarray | None = None  # global node ids (n + 1)
-    samples: np.ndarray | None = None  # model-space points at s (K, 3)
-
-    @property
-    def closed(self) -> bool:
-        return self.v_first == self.v_last
-
-
 @dataclass
 class _Face:
     fid: int
@@ -771,7 +747,7 @@ class _Model:
         self.faces: dict[int, _Face] = {}
         self.skipped: dict[int, str] = {}
         self.failed: dict[int, str] = {}  # OCCT failed on the face (errors="skip")
-        self.edges: dict[int, _Edge] = {}
+        self.edges: dict[int, BrepEdge] = {}
 
     def classify(self, errors: str = "raise", curved: bool = True):
         """Faces to mesh into ``faces`` (planar ones, and curved ones with their
@@ -808,7 +784,7 @@ class _Model:
             self.faces[fid] = _Face(fid, face, origin, x_axis, y_axis, normal, area=props.Mass())
         check_faces(self)
 
-    def edge(self, eid) -> _Edge:
+    def edge(self, eid) -> BrepEdge:
         if eid not in self.edges:
             e = TopoDS.Edge(self.emap.FindKey(eid).Oriented(_FORWARD))
             v1, v2 = TopoDS_Vertex(), TopoDS_Vertex()
@@ -818,7 +794,7 @@ class _Model:
                 raise GeometryError(f"edge {eid} has no end vertex (an infinite curve)")
             with _kernel_guard("reading its parameter range", f"edge {eid}"):
                 u1, u2 = BRep_Tool.Range_s(e)
-            self.edges[eid] = _Edge(
+            self.edges[eid] = BrepEdge(
                 eid, e, self.vmap.FindIndex(v1), self.vmap.FindIndex(v2), u1, u2
             )
         return self.edges[eid]
@@ -942,7 +918,7 @@ class _Curve:
     kept from the last sampling for :meth:`at_lengths`.
     """
 
-    def __init__(self, edge: _Edge):
+    def __init__(self, edge: BrepEdge):
         self.eid, self.u1, self.u2 = edge.eid, edge.u_first, edge.u_last
         with _kernel_guard("sampling its curve", f"edge {edge.eid}"):
             self.curve = BRepAdaptor_Curve(edge.shape)
@@ -1016,7 +992,7 @@ class _Curve:
         u[0], u[-1] = u1, u2
         return u
 
-    def at_lengths(self, edge: _Edge, s_nodes):
+    def at_lengths(self, edge: BrepEdge, s_nodes):
         """Parameters and points of the nodes at arc lengths ``s_nodes`` along ``edge``."""
         with _kernel_guard("placing its nodes", f"edge {self.eid}"):
             scale = self.table if self.kind == "general" else self.scale

@@ -71,11 +71,10 @@ adapter. Ids are ints (1-based in the OCP adapter); arrays are float64.
     repaired by a smaller size); ``estimate_points() -> (K, 3)``, points
     spread over the face for the element-count estimate.
 ``edge``
-    a mutable record: the adapter sets ``eid``, ``v_first``, ``v_last``
-    (vertex ids at its first and last parameter), ``u_first``, ``u_last``;
-    the driver writes ``length``, the samples ``s``, ``u``, ``h``,
-    ``samples``, ``nstar`` and the nodes ``n``, ``params``, ``points``,
-    ``nodes``. ``closed``: ``v_first == v_last``.
+    a :class:`cadquad._edgenodes.BrepEdge`: the adapter sets ``eid``,
+    ``shape`` (its own edge object), ``v_first``, ``v_last`` (vertex ids at
+    its first and last parameter), ``u_first``, ``u_last``; the driver writes
+    the samples and the nodes.
 ``curve`` (from ``model.curve(eid)``)
     ``length``; ``samples(count) -> (s, u, points)``: ``count`` samples
     equally spaced in arc length (``s`` from 0 to ``length``; the first and

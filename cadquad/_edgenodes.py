@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from ._parity import fix_global_parity
 from ._sizes import SizeFunction
 from ._topology import faces_using, incidence, open_wire
 
-__all__ = ["Discretization", "PlaneMap", "model_sizes", "sample_edge", "user_size"]
+__all__ = ["BrepEdge", "Discretization", "PlaneMap", "model_sizes", "sample_edge", "user_size"]
 
 _SAMPLE_FIRST = 33  # first, size-blind sampling of a curve
 _SAMPLE_PER_H = 4.0  # then samples at most h / 4 apart, as cadquad._boundary.sample_polyline
@@ -44,6 +45,38 @@ SLIVER = 1e-3
 _FIXED_COST = 1e3
 #: trouble spots kept per face and round (each is a cap every size query evaluates)
 _MOST_SPOTS = 64
+
+
+@dataclass
+class BrepEdge:
+    """A CAD edge as the pipeline sees it: what the adapter read, then what the driver wrote.
+
+    The adapter sets ``eid``, ``shape`` (its own edge object, which the core never
+    looks into), the vertex ids at the first and last parameter and the parameter
+    range; the driver writes the samples (:func:`sample_edge`) and the nodes
+    (:func:`place_edge`).
+    """
+
+    eid: int
+    shape: object  # the kernel's edge (OCP: a TopoDS_Edge, FORWARD)
+    v_first: int  # vertex ids at the first / last parameter
+    v_last: int
+    u_first: float
+    u_last: float
+    length: float = 0.0
+    s: np.ndarray | None = None  # arc-length samples
+    u: np.ndarray | None = None  # their curve parameters
+    h: np.ndarray | None = None  # sizes there
+    nstar: float = 0.0
+    n: int = 0
+    params: np.ndarray | None = None  # final node parameters (n + 1)
+    points: np.ndarray | None = None  # final node points (n + 1, 3)
+    nodes: np.ndarray | None = None  # global node ids (n + 1)
+    samples: np.ndarray | None = None  # model-space points at s (K, 3)
+
+    @property
+    def closed(self) -> bool:
+        return self.v_first == self.v_last
 
 
 # --------------------------------------------------------------------------------------

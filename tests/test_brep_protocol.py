@@ -15,41 +15,18 @@ import pytest
 
 from cadquad._assemble import MeshBuilder
 from cadquad._brep import mesh_brep
+from cadquad._edgenodes import BrepEdge
 from cadquad._errors import TooManyElementsError
 from cadquad._geom2d import corner_jacobians
 from cadquad._sizes import as_size_function
-
-
-@dataclass
-class _Edge:
-    eid: int
-    v_first: int
-    v_last: int
-    u_first: float
-    u_last: float
-    p0: np.ndarray = None
-    p1: np.ndarray = None
-    length: float = 0.0
-    s: np.ndarray | None = None
-    u: np.ndarray | None = None
-    h: np.ndarray | None = None
-    nstar: float = 0.0
-    n: int = 0
-    params: np.ndarray | None = None
-    points: np.ndarray | None = None
-    nodes: np.ndarray | None = None
-    samples: np.ndarray | None = None
-
-    @property
-    def closed(self) -> bool:
-        return self.v_first == self.v_last
 
 
 class _Line:
     """The curve sampler of the protocol for a straight edge (parameter = arc length)."""
 
     def __init__(self, edge):
-        self.p0, self.d = edge.p0, edge.p1 - edge.p0
+        self.p0, self.d = edge.shape  # this kernel's edge: its two end points
+        self.d = self.d - self.p0
         self.length = float(np.linalg.norm(self.d))
         self.d = self.d / self.length
 
@@ -131,7 +108,7 @@ class _Cube:
                 self._pairs[(lo, hi)] = eid
                 p0, p1 = self.verts[lo], self.verts[hi]
                 length = float(np.linalg.norm(p1 - p0))
-                self.edges[eid] = _Edge(eid, lo, hi, 0.0, length, p0, p1)
+                self.edges[eid] = BrepEdge(eid, (p0, p1), lo, hi, 0.0, length)
             uses.append((self._pairs[(lo, hi)], v == lo))
         face.wires = [uses]
 
