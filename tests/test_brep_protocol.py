@@ -25,10 +25,9 @@ class _Line:
     """The curve sampler of the protocol for a straight edge (parameter = arc length)."""
 
     def __init__(self, edge):
-        self.p0, self.d = edge.shape  # this kernel's edge: its two end points
-        self.d = self.d - self.p0
-        self.length = float(np.linalg.norm(self.d))
-        self.d = self.d / self.length
+        p0, p1 = edge.shape  # this kernel's edge: its two end points
+        self.p0, self.length = p0, float(np.linalg.norm(p1 - p0))
+        self.d = (p1 - p0) / self.length
 
     def samples(self, count):
         s = np.linspace(0.0, self.length, count)
