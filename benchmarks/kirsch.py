@@ -6,7 +6,9 @@ size ``h = min(h0 + rate (r - R), 0.08)`` refined toward the hole. Both tools
 mesh it at the same sizes; each mesh is written as CPS4 with the same deck
 (left edge on rollers, one corner pinned, consistent nodal forces on the right
 edge) and solved by ``ccx``. Kt is the largest nodal hoop stress on the hole
-edge, compared with Howland's 3.03 (gross section, d/W = 0.1).
+edge, compared with Howland's 3.03 (gross section, d/W = 0.1). cadquad is run
+with its rings of quads around the hole (``cadquad._rings``, the default) and
+without them (``rings=False``).
 
     python benchmarks/kirsch.py                  # a few h0 values
     python benchmarks/kirsch.py --h0 0.006 0.004 --rate 0.1
@@ -25,6 +27,7 @@ from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
 import numpy as np
+from _common import timed, warm_up
 from gmsh_peer import mesh_with_gmsh
 
 import cadquad
@@ -95,7 +98,7 @@ def kt_of(points, quads, work: Path) -> float:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--h0", type=float, nargs="*", default=[0.008, 0.006, 0.004])
+    ap.add_argument("--h0", type=float, nargs="*", default=[0.008, 0.006, 0.004, 0.003, 0.002])
     ap.add_argument("--rate", type=float, nargs="*", default=[0.2, 0.1])
     args = ap.parse_args(argv)
     if shutil.which("ccx") is None:
@@ -103,21 +106,24 @@ def main(argv=None) -> int:
         return 1
     work = Path(tempfile.mkdtemp(prefix="cadquad-kirsch-"))
     g = plate()
-    print("| h0 | rate | tool | quads | SJ min | Kt | error vs Howland 3.03 |")
-    print("|---:|---:|---|---:|---:|---:|---:|")
+    warm_up()
+    print("| h0 | rate | tool | quads | SJ min | Kt | error vs Howland 3.03 | mesh s |")
+    print("|---:|---:|---|---:|---:|---:|---:|---:|")
     for h0, rate in ((h0, rate) for rate in args.rate for h0 in args.h0):
         size = HoleSize(h0, rate)
-        m = cadquad.mesh(g, size=size)
-        rows = [("cadquad", m.points, m.quads)]
+        rows = []
+        for tool, opts in (("cadquad", {}), ("cadquad, rings off", {"rings": False})):
+            m, seconds = timed(cadquad.mesh, g, size=size, **opts)
+            rows.append((tool, m.points, m.quads, seconds))
         r = mesh_with_gmsh(g, size)
         if r.ok and r.n_triangles == 0:
-            rows.append(("gmsh", r.points, r.quads))
-        for tool, P, Q in rows:
+            rows.append(("gmsh", r.points, r.quads, r.wall_time))
+        for tool, P, Q, seconds in rows:
             kt = kt_of(P, Q, work)
             sj = cadquad.quality(cadquad.QuadMesh(P, Q, np.zeros(len(Q), int))).sj_min
             print(
                 f"| {h0:g} | {rate:g} | {tool} | {len(Q)} | {sj:.3f} | {kt:.4f} "
-                f"| {100 * (kt / KT_HOWLAND - 1):+.2f} % |",
+                f"| {100 * (kt / KT_HOWLAND - 1):+.2f} % | {seconds:.2f} |",
                 flush=True,
             )
     return 0

@@ -21,6 +21,7 @@ from ._makeup import make_up
 from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
+from ._rings import mesh_with_rings
 from ._smooth import smooth_points
 from ._split import SplitOptions, split_loops
 from ._worst import face_bound, improve_worst
@@ -96,6 +97,10 @@ class FaceOptions:
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
         beyond the paper: swaps, pillows at flat boundary corners, min-max
         smoothing; free on faces already at that bound).
+    rings : bool
+        Grow structured layers of quads around every smooth convex hole
+        before splitting the rest (``_rings``, beyond the paper: a regular
+        first layer where stress concentrates).
     """
 
     split: SplitOptions = field(default_factory=SplitOptions)
@@ -116,6 +121,7 @@ class FaceOptions:
     retry_margin: float = 0.1
     mapped: bool = True
     worst_pass: bool = True
+    rings: bool = True
 
     def __post_init__(self):
         # asked for explicitly, a missing numba is the user's to fix (an extra to
@@ -178,6 +184,11 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
     opt = options or FaceOptions()
     loops = _check_loops(loops)
     nb = sum(len(x) for x in loops)
+    if opt.rings and len(loops) > 1:  # the rest of the face inside the rings' last layers
+        rest = partial(mesh_face_loops, size=size, options=replace(opt, rings=False))
+        done = mesh_with_rings(loops, size, rest)
+        if done is not None:
+            return done
     if opt.mapped and len(loops) == 1:
         done = try_mapped(loops[0])
         if done is None:

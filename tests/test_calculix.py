@@ -88,12 +88,12 @@ def hole_size(points):
     return np.minimum(0.006 + 0.2 * (r - R), 0.08)
 
 
-def solve_plate(work, size, etype="CPS4"):
-    """The plate with a hole under tension, meshed at ``size`` and solved with ``etype``."""
+def solve_plate(work, size, etype="CPS4", **options):
+    """The plate with a hole under tension, meshed at ``size`` (and ``options``), solved."""
     from shapely.geometry import Point, box
 
     plate = box(-1.0, -0.5, 1.0, 0.5).difference(Point(0, 0).buffer(R, quad_segs=180))
-    mesh = cadquad.mesh(plate, size=size, order=2 if "8" in etype else 1)
+    mesh = cadquad.mesh(plate, size=size, order=2 if "8" in etype else 1, **options)
     cadquad.write(mesh, work / "plate_mesh.inp", element_type=etype)
 
     P = mesh.points
@@ -172,6 +172,29 @@ def test_plate_with_hole_peak_stress_matches_howland(plate_result):
     P = plate_result["mesh"].points
     side = hole[np.argmin(np.abs(P[hole, 1]) + 10 * (P[hole, 0] < 0))]
     assert S[side + 1][1] == pytest.approx(-1.0, abs=0.25)
+
+
+def graded_kirsch_size(points):
+    """The graded Kirsch plate of issue 16 (benchmarks/kirsch.py) at h0 = 0.004, rate 0.1."""
+    r = np.hypot(points[:, 0], points[:, 1])
+    return np.minimum(0.004 + 0.1 * np.maximum(r - R, 0.0), 0.08)
+
+
+def test_graded_kirsch_plate_kt_with_rings(tmp_path):
+    # gmsh's mesh of this plate (1,920 quads) gives +3.05 %, cadquad's without
+    # the ring of quads around the hole (1,914) +3.27 % (benchmarks/kirsch.py)
+    (tmp_path / "ring").mkdir(), (tmp_path / "plain").mkdir()
+    ring = solve_plate(tmp_path / "ring", graded_kirsch_size)
+    plain = solve_plate(tmp_path / "plain", graded_kirsch_size, rings=False)
+    err_ring = peak_kt(ring) / KT_HOWLAND - 1
+    err_plain = peak_kt(plain) / KT_HOWLAND - 1
+    n_ring, n_plain = ring["mesh"].n_quads, plain["mesh"].n_quads
+    print(
+        f"\ngraded Kirsch plate: {n_ring} quads {100 * err_ring:+.2f} % with rings, "
+        f"{n_plain} quads {100 * err_plain:+.2f} % without"
+    )
+    assert 0 < err_ring < 0.030 and err_ring < err_plain
+    assert n_ring < 1.1 * n_plain  # the ring follows the size field: about as many quads
 
 
 def test_plate_with_hole_far_field_and_free_edge(plate_result):
