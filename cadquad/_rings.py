@@ -16,23 +16,30 @@ layers offset from it, each with the hole's node count ``K``:
 * the thickness ``t_m = h_m² / s_m`` follows the size field: ``s_m`` is
   the tangential spacing the layer's ``K`` nodes have at mid-layer, ``h_m``
   the size asked there, so every quad has the area ``h²`` the field asks
-  for (the ring has the element count of the field, measured against
-  ``sqrt(s h)``, which made the Kirsch plate's ring 15 % denser than gmsh's
-  mesh), it is square where ``s = h``, and its radial edge, like its
-  tangential ones, stays within ``[h / growth, growth h]``; ``t`` is
-  averaged with its neighbours along the layer, so a size that varies
-  around the hole does not kink the layer;
+  for and the ring has the field's element count (``sqrt(s h)`` made the
+  Kirsch plate's mesh 15 % denser than gmsh's, 2,216 quads against 1,920;
+  ``t`` from the size at the layer's inner side 9 %); ``t`` is averaged
+  with its neighbours along the layer, so a size that varies around the
+  hole does not kink the layer;
 * the layers end at the first one whose tangential edges would leave
   ``[h / growth, growth h]`` of the size asked at their midpoints (the size
   has grown faster or slower than the ring's spacing by the layer growth),
   whose quads would have a corner with scaled Jacobian under
   ``_MIN_RING_SJ``, or which would come closer than ``_CLEARANCE`` of its
-  size to another loop (the outer loop, another hole or its rings; holes are
-  grown one layer at a time in turn, so two close holes share the space).
+  thickness to another loop (the outer loop, another hole or its rings;
+  holes are grown one layer at a time in turn, so two close holes share the
+  space). Also ending a ring where its quads' depth over width leaves
+  ``[1 / growth, growth]`` was tried: it shortened the rings in the steeper
+  fields, and on the Kirsch table lost the ring at h0 = 0.002, rate 0.1
+  (+2.08 % back to +2.48 %) and 0.05 of worst SJ at h0 = 0.004 and 0.003.
 
-A ring is kept only if the size has grown by ``growth`` across it: rings are
-for sizes that grade outward (with a uniform size they stop after a layer or
-two and made the benchmarks' plate with two holes worse).
+A ring is kept only if it has ``_MIN_LAYERS`` layers and the size has grown
+by ``growth`` across it. Rings are for sizes that grade outward: with a
+uniform size they stop after a layer or two and made the benchmarks' plate
+with two holes worse (worst SJ 0.784 -> 0.712, irregular 0.9 -> 1.4 %). A
+single layer is a boundary layer, not a ring; it only moves the splitter's
+coarsening one row out, and on the coarse plate of ``test_calculix`` (26
+nodes on the hole, rate 0.4) it took the CPS8R Kt error from -1.6 to -5.4 %.
 
 The rest of the face, bounded by the outer loop and the last layer of each
 ring, is meshed by the usual pipeline; its boundary nodes are the ring's, so
@@ -60,6 +67,8 @@ GROWTH = 1.3
 _CLEARANCE = 2.0
 #: every corner of a ring quad has a scaled Jacobian at least this
 _MIN_RING_SJ = 0.7
+#: a ring of fewer layers is not kept
+_MIN_LAYERS = 2
 #: most layers around one hole
 _MAX_LAYERS = 64
 #: fixed-point rounds for the thickness, and neighbour averages of it
@@ -166,7 +175,7 @@ def _next_layer(X, size):
     return X + (t * stretch)[:, None] * n, t
 
 
-def _layer_fits(X, Y, t, size, others) -> bool:
+def _layer_fits(X, Y, t, size, others, boxes) -> bool:
     """Whether layer ``Y`` grown from ``X`` keeps its edges, quads and clearance."""
     e = np.roll(Y, -1, axis=0) - Y
     length = np.hypot(*e.T)
@@ -185,8 +194,8 @@ def _layer_fits(X, Y, t, size, others) -> bool:
     gap = _CLEARANCE * float(t.max())
     lo, hi = Y.min(0) - gap, Y.max(0) + gap
     # only loops whose box comes within the gap can be closer than it
-    near = [o for o in others if (o.min(0) <= hi).all() and (o.max(0) >= lo).all()]
-    return all(shapely.distance(ring, shapely.LinearRing(o)) >= gap for o in near)
+    near = np.flatnonzero((boxes[:, :2] <= hi).all(1) & (boxes[:, 2:] >= lo).all(1))
+    return all(shapely.distance(ring, shapely.LinearRing(others[j])) >= gap for j in near)
 
 
 def grow_rings(loops, size) -> RingLayers | None:
@@ -198,7 +207,11 @@ def grow_rings(loops, size) -> RingLayers | None:
     holes = [k for k in range(1, len(loops)) if smooth_convex(loops[k])]
     while holes:
         layers = _grow(loops, size, holes)
-        kept = [k for k in holes if layers[k] and _graded(loops[k], layers[k][-1], size)]
+        kept = [
+            k
+            for k in holes
+            if len(layers[k]) >= _MIN_LAYERS and _graded(loops[k], layers[k][-1], size)
+        ]
         if kept == holes:
             return RingLayers({k: layers[k] for k in kept})
         holes = kept  # grown again: the dropped rings no longer take their space
@@ -220,19 +233,22 @@ def _graded(X, Y, size) -> bool:
 def _grow(loops, size, holes):
     """Layers of the ``holes``, one layer of each in turn (until each one stops)."""
     outer = shapely.Polygon(loops[0])
-    front = {k: loops[k] for k in range(len(loops))}
+    front = list(loops)
+    boxes = np.array([np.concatenate([X.min(0), X.max(0)]) for X in front])
     layers = {k: [] for k in holes}
     growing = list(holes)
     while growing:
         for k in list(growing):
             Y, t = _next_layer(front[k], size)
-            others = [front[j] for j in front if j != k]
             inside = outer.contains(shapely.Polygon(Y))
-            if not inside or not _layer_fits(front[k], Y, t, size, others):
+            own = np.arange(len(front)) != k
+            others = [X for j, X in enumerate(front) if j != k]
+            if not inside or not _layer_fits(front[k], Y, t, size, others, boxes[own]):
                 growing.remove(k)
                 continue
             layers[k].append(Y)
             front[k] = Y
+            boxes[k] = np.concatenate([Y.min(0), Y.max(0)])
             if len(layers[k]) == _MAX_LAYERS:
                 growing.remove(k)
     return layers
