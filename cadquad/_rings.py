@@ -82,7 +82,8 @@ class RingLayers:
     ----------
     layers : dict of int -> list of (K, 2) arrays
         Per hole loop index ``k >= 1``: layers 1, 2, ... (layer 0, the hole
-        itself, is not repeated); only holes with at least one layer.
+        itself, is not repeated); only holes that keep a ring (``_MIN_LAYERS``
+        layers or more).
     """
 
     def __init__(self, layers):

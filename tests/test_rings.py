@@ -140,3 +140,20 @@ def test_rings_of_close_holes_keep_clear_of_each_other_and_the_edge():
     assert shapely.Polygon(loops[0]).contains(shapely.Polygon(rings.layers[1][-1]))
     mesh = cadquad.mesh(poly, size=field)
     check_mesh(mesh, poly)
+
+
+def test_no_ring_of_one_layer_and_no_ring_when_the_rest_fails():
+    from cadquad._errors import MeshingError
+    from cadquad._rings import mesh_with_rings
+
+    # 26 nodes on the hole and a size growing at 0.4: one layer fits, which is not a ring
+    steep = as_size_function(Graded(h0=0.012, rate=0.4, hmax=0.16))
+    assert grow_rings(_loops(_plate(), steep), steep) is None
+    size = as_size_function(Graded())
+    loops = _loops(_plate(), size)
+
+    def failing(inner):
+        assert len(inner[1]) == len(loops[1]) and not np.array_equal(inner[1], loops[1])
+        raise MeshingError("the rest cannot be meshed")
+
+    assert mesh_with_rings(loops, size, failing) is None
