@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+import shapely
 from domains import CATALOGUE
 
 import cadquad
@@ -124,3 +125,15 @@ def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
     sj0, sj2 = corner_jacobians(P, Q).min(), corner_jacobians(P2, Q2).min()
     assert sj0 < sj2 < bound  # some gain, not the full repair of the uncapped pass
     assert np.array_equal(P2[:nb], P[:nb])
+
+
+def test_a_sliver_tooth_is_the_face_s_worst_corner_and_nothing_else_is_worse():
+    # occt_bm2_lever's faces 1 and 16 (issue 14): a tooth ending in a 4.7° CAD corner;
+    # no quad mesh can beat the tip's own corner, and the rest of the face must not be
+    # worse than it (its SJ is sin of the tip angle: the tip quad's corner)
+    t = np.tan(np.radians(5.0))
+    poly = shapely.Polygon([(0, 0), (10, 0), (10, 1), (4, 1), (10, 1 + 6 * t), (0, 1 + 6 * t)])
+    mesh = cadquad.mesh(poly, size=0.3)
+    q = cadquad.quality(mesh)
+    assert q.sj_min > 0
+    assert q.sj_min == pytest.approx(np.sin(np.radians(5.0)), abs=1e-6)
