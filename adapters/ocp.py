@@ -53,6 +53,7 @@ from cadquad._errors import (
     TooManyElementsError,
 )
 from cadquad._parity import fix_global_parity
+from cadquad._proximity import proximity_caps
 from cadquad._quadmesh import FaceMesh, QuadMesh
 from cadquad._sizes import SizeFunction, as_size_function
 from cadquad._surface import SurfaceMap, flat_size
@@ -849,6 +850,12 @@ def _check_wires(model: _Model, face: _Face):
     why = open_wire(face.wires, ends)
     if why is not None:
         raise GeometryError(f"face {face.fid}: {why}")
+
+
+def _wire_samples(model: _Model, wire) -> tuple[np.ndarray, np.ndarray]:
+    """The arc-length samples of a wire's edges (model space) and the sizes there."""
+    edges = [model.edges[e] for e, _ in wire]
+    return np.concatenate([e.samples for e in edges]), np.concatenate([e.h for e in edges])
 
 
 def _wires_of(faces: Mapping[int, _Face]) -> dict[int, list]:
@@ -1791,6 +1798,14 @@ def mesh_shape(
     # edges far shorter than it (issue 17) and around the vertices of sliver faces
     disc = _Discretization(model, eids, curves, mins, sf, user_size)
     disc.cap_short_edges()
+    # and where a planar face's loops come closer than h (cadquad._proximity)
+    caps = [
+        proximity_caps(*zip(*[_wire_samples(model, w) for w in f.wires]))
+        for f in model.faces.values()
+        if f.smap is None and len(f.wires) > 1
+    ]
+    if caps and sum(len(v) for _, v in caps):
+        disc.add_caps(np.concatenate([p for p, _ in caps]), np.concatenate([v for _, v in caps]))
 
     def edge_failed(eid, exc):
         for fid in faces_using(_wires_of(model.faces), [eid]):
