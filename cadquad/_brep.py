@@ -8,7 +8,8 @@ module does the rest:
 2. edges (``cadquad._edgenodes``): each CAD edge sampled once by arc length
    against the size field in model space (eq. 23 of the paper: ``h`` linear
    between samples), the fewest segments per edge, the size capped around
-   CAD edges far shorter than it (``Discretization.cap_short_edges``);
+   CAD edges far shorter than it (``Discretization.cap_short_edges``) and
+   across gaps narrower than h between a planar face's loops (``cadquad._proximity``);
 3. parity: segment counts made even on every face (``cadquad._parity``), the
    nodes placed by size along each edge (eq. 25, 26; ``cadquad._boundary``);
 4. faces (``cadquad._brepface``): loops in the face's plane frame, or a
@@ -113,6 +114,7 @@ from ._edgenodes import (
 )
 from ._errors import CADError, CadquadError, GeometryError, TooManyElementsError
 from ._face import FaceOptions
+from ._proximity import proximity_caps
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeFunction
 from ._surface import flat_size
@@ -184,6 +186,12 @@ def estimate_elements(model, sf: SizeFunction, errors: str = "raise") -> float:
 # --------------------------------------------------------------------------------------
 # the driver
 # --------------------------------------------------------------------------------------
+def _wire_samples(model, wire) -> tuple[np.ndarray, np.ndarray]:
+    """The arc-length samples of a wire's edges (model space) and the sizes there."""
+    edges = [model.edges[e] for e, _ in wire]
+    return np.concatenate([e.samples for e in edges]), np.concatenate([e.h for e in edges])
+
+
 def mesh_brep(
     model,
     sf: SizeFunction,
@@ -254,6 +262,14 @@ def mesh_brep(
     # edges far shorter than it (issue 17) and around the vertices of sliver faces
     disc = Discretization(model, eids, curves, mins, sf, user_size(sf))
     disc.cap_short_edges()
+    # and where a planar face's loops come closer than h (cadquad._proximity)
+    caps = [
+        proximity_caps(*zip(*[_wire_samples(model, w) for w in f.wires]))
+        for f in model.faces.values()
+        if f.smap is None and len(f.wires) > 1
+    ]
+    if caps and sum(len(v) for _, v in caps):
+        disc.add_caps(np.concatenate([p for p, _ in caps]), np.concatenate([v for _, v in caps]))
 
     def edge_failed(eid, exc):
         for fid in faces_using(wires_of(model.faces), [eid]):
