@@ -195,3 +195,23 @@ def fmt(x, spec=".3f", scale=1.0) -> str:
     if x is None or (isinstance(x, float) and x != x):
         return "-"
     return format(x * scale, spec)
+
+
+def bbox_diagonal(shape) -> float:
+    """The diagonal of a CAD shape's (or a file's) optimal bounding box, h = diagonal / div.
+
+    Read through the box's corners, not ``Bnd_Box.Get()``, which OCP 8 returns as
+    a struct it cannot unpack.
+    """
+    import math
+
+    from cadquad.adapters import ocp
+    from OCP.Bnd import Bnd_Box
+    from OCP.BRepBndLib import BRepBndLib
+
+    if isinstance(shape, (str, Path)):
+        shape = ocp.read_file(str(shape))
+    box = Bnd_Box()
+    BRepBndLib.AddOptimal_s(shape, box, False, False)
+    lo, hi = box.CornerMin(), box.CornerMax()
+    return math.dist((lo.X(), lo.Y(), lo.Z()), (hi.X(), hi.Y(), hi.Z()))

@@ -22,13 +22,12 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import time
 from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
 import numpy as np
-from _common import HERE
+from _common import HERE, bbox_diagonal
 from real_parts import DEFAULT_DIR, parts_in
 
 EXTRA_DIR = HERE / "extra-step"
@@ -66,18 +65,6 @@ def fingerprint(mesh) -> dict:
     }
 
 
-def _diagonal(path) -> float:
-    from cadquad.adapters import ocp
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
-
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(ocp.read_file(path), box, False, False)
-    # corners rather than Get(): OCP 8 returns Get() as a struct it cannot convert
-    lo, hi = box.CornerMin(), box.CornerMax()
-    return math.dist((lo.X(), lo.Y(), lo.Z()), (hi.X(), hi.Y(), hi.Z()))
-
-
 def run(only, domains: bool, div: float, folder=DEFAULT_DIR) -> dict:
     import cadquad
 
@@ -86,7 +73,7 @@ def run(only, domains: bool, div: float, folder=DEFAULT_DIR) -> dict:
     if only is not None:
         files = [p for p in files if p.name in only or p.stem in only]
     for path in files:
-        h = _diagonal(path) / div
+        h = bbox_diagonal(path) / div
         t = time.perf_counter()
         mesh = cadquad.mesh(str(path), size=h, errors="skip")
         wall = time.perf_counter() - t

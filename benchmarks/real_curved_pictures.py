@@ -18,7 +18,7 @@ import math
 import sys
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
-from _common import ROOT
+from _common import ROOT, bbox_diagonal
 from real_parts import DEFAULT_DIR
 from real_parts_all import EXTRA_DIR
 
@@ -33,17 +33,6 @@ PARTS = {
 }
 
 
-def diagonal(path) -> float:
-    from cadquad.adapters import ocp
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
-
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(ocp.read_file(str(path)), box, False, False)
-    x0, y0, z0, x1, y1, z1 = box.Get()
-    return math.dist((x0, y0, z0), (x1, y1, z1))
-
-
 def picture(path, elev: float, azim: float, focus: str, out, div: float = 60.0) -> str:
     """Mesh ``path`` whole and save its picture at ``out``; returns a one-line summary."""
     import numpy as np
@@ -52,7 +41,7 @@ def picture(path, elev: float, azim: float, focus: str, out, div: float = 60.0) 
     import cadquad
     from cadquad._export._cells import cell_quality
 
-    h = diagonal(path) / div
+    h = bbox_diagonal(path) / div
     mesh = cadquad.mesh(str(path), size=h, errors="skip")
     sj = np.asarray(cell_quality(mesh)["scaled_jacobian"])
     curved = sum(len(fm.quads) for fm in mesh.faces.values() if fm.surface != "plane")

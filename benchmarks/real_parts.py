@@ -57,6 +57,7 @@ import _common  # noqa: F401  (puts tests/ on sys.path)
 from _common import (
     ROOT,
     Report,
+    bbox_diagonal,
     child_reply,
     fmt,
     gmsh_options,
@@ -88,20 +89,15 @@ GMSH_OPTIONS = {
 def _child_info(spec: dict) -> dict:
     """Faces, cadquad's planar faces (ids and areas) and the bounding-box diagonal."""
     from cadquad.adapters import ocp
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
 
     shape = ocp.read_file(spec["path"])
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(shape, box, False, False)
-    x0, y0, z0, x1, y1, z1 = box.Get()
     faces = ocp.describe(shape)
     return {
         "faces": len(faces),
         "planar": [f["id"] for f in faces if f["planar"]],
         "areas": [f["area"] for f in faces if f["planar"]],
         "surfaces": sorted({f["surface"] for f in faces}),
-        "diagonal": math.dist((x0, y0, z0), (x1, y1, z1)),
+        "diagonal": bbox_diagonal(shape),
     }
 
 

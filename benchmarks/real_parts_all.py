@@ -58,6 +58,7 @@ import _common  # noqa: F401  (puts tests/ on sys.path)
 from _common import (
     HERE,
     Report,
+    bbox_diagonal,
     child_reply,
     fmt,
     gmsh_options,
@@ -112,17 +113,12 @@ def shell_checks(points, quads) -> dict:
 def _child_info(spec: dict) -> dict:
     """Faces and their kinds and areas, the CAD volume, solids, bounding-box diagonal."""
     from cadquad.adapters import ocp
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepGProp import BRepGProp
     from OCP.GProp import GProp_GProps
     from OCP.TopAbs import TopAbs_SOLID
     from OCP.TopExp import TopExp_Explorer
 
     shape = ocp.read_file(spec["path"])
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(shape, box, False, False)
-    x0, y0, z0, x1, y1, z1 = box.Get()
     props = GProp_GProps()
     BRepGProp.VolumeProperties_s(shape, props)
     solids, ex = 0, TopExp_Explorer(shape, TopAbs_SOLID)
@@ -137,7 +133,7 @@ def _child_info(spec: dict) -> dict:
         "kinds": sorted({f["surface"] for f in faces if not f["planar"]}),
         "volume": float(props.Mass()),
         "solids": solids,
-        "diagonal": math.dist((x0, y0, z0), (x1, y1, z1)),
+        "diagonal": bbox_diagonal(shape),
     }
 
 

@@ -32,6 +32,7 @@ from pathlib import Path
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
 import numpy as np
+from _common import bbox_diagonal
 
 import cadquad
 import cadquad._api as _api
@@ -168,14 +169,7 @@ def _run_example(path: Path, out: Path):
 
 def _real_part(path: Path):
     """As ``real_parts.py`` does: h = bounding-box diagonal / 60, faces that fail skipped."""
-    from cadquad.adapters import ocp
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
-
-    box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(ocp.read_file(str(path)), box, False, False)
-    x0, y0, z0, x1, y1, z1 = box.Get()
-    cadquad.mesh(str(path), size=math.dist((x0, y0, z0), (x1, y1, z1)) / 60, errors="skip")
+    cadquad.mesh(str(path), size=bbox_diagonal(path) / 60, errors="skip")
 
 
 def _picture(path, name, P, Q, at, sjq, bound):
