@@ -167,7 +167,8 @@ def median(xs):
 def judge(points, quads, size_at, boundary=None):
     """cadquad's quality report of any quad mesh (gmsh's too: one judge for both).
 
-    Returns a dict with ``sj_min``, ``sj_mean``, ``irregular`` and
+    Returns a dict with ``sj_min``, ``sj_mean``, ``irregular`` (interior
+    nodes), ``irregular_boundary`` (boundary nodes against their angle) and
     ``edges_in_range`` (fractions).
     """
     import cadquad
@@ -185,6 +186,7 @@ def judge(points, quads, size_at, boundary=None):
         "sj_min": q.sj_min,
         "sj_mean": q.sj_mean,
         "irregular": q.irregular_fraction,
+        "irregular_boundary": q.irregular_boundary_fraction,
         "edges_in_range": q.size_in_range,
         "inverted": q.inverted,
     }

@@ -13,7 +13,9 @@ size at the nodes, and printed side by side as a markdown table.
     python benchmarks/quality.py --strips            # the README's graded strips only
 
 Columns: quads; triangles gmsh left behind; scaled Jacobian min and mean;
-irregular interior nodes (valence not 4); edges whose length lies within
+irregular interior nodes (valence not 4); irregular boundary nodes (valence
+not ``max(1, round(θ / 90°))`` at a boundary angle θ: where a defect moved
+onto the boundary shows, for both tools alike); edges whose length lies within
 ``[h/sqrt2, sqrt2 h]`` of the requested size; wall time in seconds. Nothing
 here asserts: the numbers are printed for people to read.
 """
@@ -31,8 +33,8 @@ from domains import CATALOGUE, REQUIRED
 from gmsh_peer import mesh_with_gmsh
 
 HEADER = (
-    "| domain | tool | quads | tris left | SJ min | SJ mean | irregular % "
-    "| edges in range % | time s |\n|---|---|---:|---:|---:|---:|---:|---:|---:|"
+    "| domain | tool | quads | tris left | SJ min | SJ mean | irregular % | boundary irregular % "
+    "| edges in range % | time s |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"
 )
 
 
@@ -45,6 +47,7 @@ def _row(domain, tool, n_quads, n_tris, q, seconds, note=""):
         fmt(q.get("sj_min")),
         fmt(q.get("sj_mean")),
         fmt(q.get("irregular"), ".1f", 100),
+        fmt(q.get("irregular_boundary"), ".1f", 100),
         fmt(q.get("edges_in_range"), ".1f", 100),
         fmt(seconds, ".2f"),
     ]

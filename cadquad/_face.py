@@ -17,6 +17,7 @@ import numpy as np
 
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
+from ._lookahead import steep_boundary
 from ._makeup import make_up
 from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
@@ -91,6 +92,12 @@ class FaceOptions:
         and as good as the corners allow, and no edge is more than twice the
         size asked there (``_mapped``, beyond the paper: a perfectly regular
         grid, at a fraction of the cost).
+    boundary_trade : bool
+        Where the size grows steeply inward from a flat boundary, a small face
+        (``retry_below`` boundary nodes at most) is meshed once more with the
+        make-up's boundary trade (``_lookahead.boundary_trade``, beyond the
+        paper: 5s moved onto the boundary), kept if its worst element is as
+        good (within 0.01) as without.
     worst_pass : bool
         After the pipeline, repair the quads whose worst corner is under
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
@@ -116,6 +123,7 @@ class FaceOptions:
     retry_margin: float = 0.1
     mapped: bool = True
     worst_pass: bool = True
+    boundary_trade: bool = True
 
     def __post_init__(self):
         # asked for explicitly, a missing numba is the user's to fix (an extra to
@@ -192,6 +200,28 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         from ._kernels import auto_kernels
 
         compiled = auto_kernels(nb) is not None
+    # The boundary trade (more regular where the size grows steeply inward)
+    # is kept on small faces if its mesh is as good in worst element (within
+    # _REAL_GAIN) as the one without: the worst-element pass cannot always
+    # mend what a boundary node in three quads squeezes (rail_coarse: 0.559
+    # with the trade, 0.629 without)
+    trade = opt.boundary_trade and nb <= opt.retry_below and steep_boundary(loops, size)
+    out, error = None, None
+    for t in (False, True) if trade else (False,):
+        try:
+            got = _variants(loops, nb, size, replace(opt, boundary_trade=t), compiled)
+        except MeshingError as exc:
+            error = error or exc
+            continue
+        if out is None or got[0] >= out[0] - _REAL_GAIN:
+            out = got
+    if out is None:
+        raise error
+    return out[1:]
+
+
+def _variants(loops, nb, size, opt, compiled):
+    """``(worst SJ, points, quads, sizes)`` of the best variant, after the worst-element pass."""
     # The guard against flat fixed corners trades constraint for quality, and
     # the weights of eq. (1) angles for structure; on small faces (cheap to
     # mesh several times) the alternatives are tried too and the valid mesh
@@ -226,7 +256,8 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         P, quads, h = improve_worst(P, quads, h, nb, bound)
         if size.constant is None:
             h = size(P)
-    return P, quads, h
+        worst = float(corner_jacobians(P, quads).min())
+    return worst, P, quads, h
 
 
 def _sharp_tips(loops, tip_angle):
@@ -299,6 +330,7 @@ def _pipeline(loops, nb, size, opt, compiled, lattices=None):
             lookahead=opt.lookahead,
             glide=opt.glide,
             compiled=compiled,
+            trade=opt.boundary_trade,
         )
     smooth = partial(
         smooth_points,

@@ -30,12 +30,16 @@ from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 from ._swap import ideal_valence
 
-__all__ = ["lookahead_cleanup"]
+__all__ = ["lookahead_cleanup", "boundary_trade", "steep_boundary"]
 
 #: largest cost a first move may add and still be tried
 _SLACK = 0
 #: rings of quads around the irregular nodes that a pair of moves can reach
 _RINGS = 3
+#: size gradient |∇h| (the size's relative change from one element to the
+#: next) from which ``boundary_trade`` counts a flat boundary node in three quads
+#: at a quarter: the benchmark's graded fields grow at 0.1 to 0.3 per unit
+STEEP = 0.05
 #: spare incidence slots per node in the kernel beyond the largest valence
 #: (a collapse or a swap adds at most a few quads to a node)
 _EXTRA = 16
@@ -49,8 +53,11 @@ class _Topo:
     are not all loaded, is scored right and is simply not collapsed.
     """
 
-    def __init__(self, P, quads, fixed, guard, patch, ideal):
+    def __init__(self, P, quads, fixed, guard, patch, ideal, cheap=None):
         self.P = P
+        # ``cheap``: nodes where one quad too many costs a quarter (the boundary
+        # trade); the costs are then kept four times over, as integers
+        self.cheap = None if cheap is None else cheap.tolist()
         self.gid = patch
         self.quads = [list(map(int, q)) for q in quads[patch]]
         self.alive = [True] * len(self.quads)
@@ -132,11 +139,22 @@ class _Topo:
                 out.append((k, k2, qa, qb, (a, b), (hexa[s], hexa[s + 3])))
         return out
 
+    def cost(self, v, x):
+        """The trade's cost (times four) of deviation ``x`` at node ``v``."""
+        if x == 1 and self.cheap[v]:
+            return 1
+        return 4 * x * x if self.fix[v] else 4 * (x != 0)
+
     def swap_gain(self, mv):
         # distinct nodes (a hexagon's): a, b lose a quad, (x-1)² - x² = 1 - 2x;
         # c, d gain one, (x+1)² - x² = 1 + 2x
         _, _, _, _, (a, b), (c, d) = mv
         D = self.d
+        if self.cheap is not None:
+            f = self.cost
+            return sum(f(v, D[v] - 1) - f(v, D[v]) for v in (a, b)) + sum(
+                f(v, D[v] + 1) - f(v, D[v]) for v in (c, d)
+            )
         return 4 - 2 * (D[a] + D[b]) + 2 * (D[c] + D[d])
 
     def swap_ok(self, mv):
@@ -173,6 +191,9 @@ class _Topo:
         _, a, b, c, d = mv
         D = self.d
         # a and c (deviation -1 each) become one node of 3 + 3 - 2 = 4 quads
+        if self.cheap is not None:  # a and c are free, b and d may be fixed
+            f = self.cost
+            return f(b, D[b] - 1) + f(d, D[d] - 1) - f(b, D[b]) - f(d, D[d]) - 8
         return (D[b] - 1) ** 2 + (D[d] - 1) ** 2 - D[a] ** 2 - D[c] ** 2 - D[b] ** 2 - D[d] ** 2
 
     def apply_collapse(self, mv):
@@ -326,6 +347,12 @@ def lookahead_cleanup(
         if got is not None:
             return got
     t = _Topo(P, quads, fixed, guard, patch, ideal)
+    _passes(t, max_passes)
+    return P, _quads_back(t, quads)
+
+
+def _passes(t: _Topo, max_passes: int) -> None:
+    """The passes of :func:`lookahead_cleanup` on a loaded patch (``t`` changed in place)."""
     visit = sorted(t.inc)
     for _ in range(max_passes):
         found = []
@@ -357,6 +384,10 @@ def lookahead_cleanup(
             break
         # a node's best pair of moves changes only if its neighbourhood did
         visit = sorted(_grow(t, _grow(t, used)))
+
+
+def _quads_back(t: _Topo, quads) -> np.ndarray:
+    """The mesh's quads with the patch's edited ones in place (collapsed ones dropped)."""
     out = quads.copy()
     keep = np.ones(len(quads), dtype=bool)
     for k, g in enumerate(t.gid):
@@ -364,7 +395,7 @@ def lookahead_cleanup(
             out[g] = t.quads[k]
         else:
             keep[g] = False
-    return P, out[keep]
+    return out[keep]
 
 
 def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch, extra=None):
@@ -384,3 +415,82 @@ def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch,
     keep = np.ones(len(quads), dtype=bool)
     keep[patch[~alive]] = False
     return Pk, out[keep]
+
+
+def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUARD):
+    """The look-ahead once more, pricing defects as the regularity count does.
+
+    Where the size changes fast (|∇h| of at least ``STEEP`` along a mesh edge
+    at a boundary node) the splitter ends columns at 3-5 pairs next to the
+    fine and the coarse edge, and no glide carries a pair along those edges
+    to a wall. A pair's 5 can sit on the edge instead, as gmsh's do: a flat
+    boundary node in three quads (three 60° corners, no worse a shape than an
+    interior 5), one interior node fewer out of the lattice. So this pass
+    runs the moves of :func:`lookahead_cleanup` (same guards and order) with
+    other costs: an irregular interior node costs 1 whatever its valence
+    (the count ``quality`` reports), such a flat boundary node in three quads
+    1/4, any other boundary node its squared deviation, as before. A move or
+    pair of moves that carries a 5 onto a steep flat boundary gains; so does
+    one that merges two 5s into a 6. Only the quads within ``_RINGS`` rings
+    of the irregular free nodes within two rings of the boundary are loaded
+    (reference Python only). A face without a steep flat boundary node is
+    returned as it is: on a uniform size the trade would only spread 5s onto
+    the boundary (the plate with two holes: 0.9 % → 0.4 % irregular inside,
+    but edges in range 99.9 → 99.8 % and worst SJ 0.784 → 0.733).
+    Returns ``P, quads``.
+    """
+    P = np.array(P, dtype=np.float64, copy=True)
+    quads = np.asarray(quads, dtype=np.int64)
+    fixed = np.asarray(fixed, dtype=bool)
+    ideal = ideal_valence(P, quads, fixed)
+    cheap = fixed & (ideal == 2) & _steep(P, quads, h, STEEP)
+    if not cheap.any():
+        return P, quads
+    near = fixed.copy()
+    for _ in range(2):
+        near[quads[near[quads].any(1)].ravel()] = True
+    val = np.bincount(quads.ravel(), minlength=len(P))
+    seeds = (val != ideal) & ~fixed & near
+    if not seeds.any():
+        return P, quads
+    # a node far from the boundary is passed as regular, so it seeds no patch
+    patch = _patch(quads, fixed, np.where(seeds | fixed, ideal, val))
+    t = _Topo(P, quads, fixed, guard, patch, ideal, cheap=cheap)
+    _passes(t, max_passes)
+    return P, _quads_back(t, quads)
+
+
+def _steep(P, quads, h, rate) -> np.ndarray:
+    """(N,) True at the nodes with a mesh edge along which ``|Δh| / length >= rate``."""
+    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    L = np.hypot(*(P[e[:, 0], :2] - P[e[:, 1], :2]).T)
+    g = np.abs(h[e[:, 0]] - h[e[:, 1]]) / np.where(L > 0, L, np.inf)
+    out = np.zeros(len(P))
+    np.maximum.at(out, e.ravel(), np.repeat(g, 2))
+    return out >= rate
+
+
+def steep_boundary(loops, size) -> bool:
+    """Whether h grows by ``STEEP`` of itself or more one element inside a flat boundary node.
+
+    The face-level test for :func:`boundary_trade` (before any mesh): at each
+    boundary node turning less than 45°, ``h`` there against ``h`` at the
+    point ``h`` inward along the normal (loops run with the face on their
+    left).
+    """
+    for X in loops:
+        X = np.asarray(X, dtype=np.float64)
+        a = X - np.roll(X, 1, axis=0)
+        b = np.roll(X, -1, axis=0) - X
+        la = np.hypot(a[:, 0], a[:, 1])[:, None]
+        lb = np.hypot(b[:, 0], b[:, 1])[:, None]
+        t = a / np.where(la > 0, la, 1) + b / np.where(lb > 0, lb, 1)
+        lt = np.hypot(t[:, 0], t[:, 1])
+        flat = (a * b).sum(1) > np.cos(np.pi / 4) * (la * lb)[:, 0]
+        t = t / np.where(lt > 0, lt, 1)[:, None]
+        h = np.asarray(size(X), dtype=np.float64)
+        inner = X + h[:, None] * np.column_stack([-t[:, 1], t[:, 0]])
+        grow = np.abs(np.asarray(size(inner), dtype=np.float64) - h) / h
+        if (flat & (grow >= STEEP)).any():
+            return True
+    return False

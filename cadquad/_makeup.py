@@ -16,7 +16,8 @@ Passes repeat until nothing changes (at most ``max_passes``). Beyond the
 paper, they alternate with valence-driven edge swaps (``_swap``) and the
 two-move clean-up (``_lookahead``); once those are done, the dislocation
 glide (``_glide``) runs once, and elimination and swaps run again around
-the quads it changed.
+the quads it changed. Last, on request, the boundary trade
+(``_lookahead.boundary_trade``) moves 5s onto a steeply graded boundary.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._glide import glide_cleanup
-from ._lookahead import lookahead_cleanup
+from ._lookahead import boundary_trade, lookahead_cleanup
 from ._repair import pillow
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 from ._swap import swap_edges
@@ -128,11 +129,13 @@ def make_up(
     lookahead: bool = True,
     glide: bool = True,
     compiled: bool = False,
+    trade: bool = False,
 ):
     """Apply node and element elimination until nothing changes.
 
     A quad left by node elimination with a flat or reflex corner at a fixed
-    node (which no smoothing can repair) is pillowed (see ``_repair``).
+    node (which no smoothing can repair) is pillowed (see ``_repair``). Then,
+    with ``trade``, the boundary trade of ``_lookahead.boundary_trade``.
     Returns new ``P, quads, h, fixed`` with unused nodes dropped; the fixed
     (boundary) nodes keep their indices, which come first.
     """
@@ -176,6 +179,8 @@ def make_up(
     bad = np.flatnonzero(_bad_fixed_corners(P, quads, fixed, guard))
     if len(bad):
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
+    if trade and swaps and lookahead:
+        P, quads = boundary_trade(P, quads, fixed, h, guard=guard)
     n = len(P)
     used = np.zeros(n, dtype=bool)
     used[quads.ravel()] = True

@@ -7,7 +7,12 @@
   the face normal ``n``); 1 for a rectangle, ≤ 0 for an inverted corner;
 * corner angles (degrees);
 * valence (number of quads sharing an interior node); a node is irregular
-  when its valence is not 4;
+  when its valence is not 4. Boundary nodes are judged apart, against their
+  angle θ (the sum of their quads' corners): irregular when their valence is
+  not ``max(1, round(θ / 90°))`` (a flat boundary node in three quads, a
+  right-angled corner in two). The interior share is the one compared with
+  gmsh in the README; the boundary share says where defects were moved to
+  (a 5 moved onto a flat boundary leaves the interior count);
 * edge length over the requested size ``h`` (mean of the two end nodes'
   ``node_sizes``); the share of edges within ``[h/√2, √2 h]``;
 * Jacobian ratio of a quad: min over max of ``det J`` at the 3 x 3 Gauss
@@ -108,6 +113,7 @@ class QualityReport:
     angle_max: float
     valence: dict = field(default_factory=dict)
     irregular_fraction: float = 0.0
+    irregular_boundary_fraction: float = 0.0
     size_ratio_mean: float = float("nan")
     size_ratio_min: float = float("nan")
     size_ratio_max: float = float("nan")
@@ -135,6 +141,10 @@ class QualityReport:
             ),
             ("angle min / max (deg)", f"{self.angle_min:.1f} / {self.angle_max:.1f}"),
             ("irregular interior nodes", f"{100 * self.irregular_fraction:.1f} %"),
+            (
+                "irregular boundary nodes (against their angle)",
+                f"{100 * self.irregular_boundary_fraction:.1f} %",
+            ),
             ("valence histogram", " ".join(f"{k}:{v}" for k, v in sorted(self.valence.items()))),
             (
                 "edge / h mean [min, max]",
@@ -163,6 +173,19 @@ def _face_normals(mesh):
         normals[sel] = fm.normals()
         known |= sel
     return normals if known.all() else None
+
+
+def _irregular_boundary(P, quads, normals, valence, outer) -> float:
+    """Share of the boundary nodes ``outer`` whose valence is not ``max(1, round(θ / 90°))``."""
+    if not len(outer):
+        return 0.0
+    P3 = P if P.shape[1] == 3 else np.column_stack([P, np.zeros(len(P))])
+    e1, e2, cr, n = _normals(P3, quads, normals)
+    ang = np.arctan2(np.einsum("mkc,mc->mk", cr, n), np.einsum("mkc,mkc->mk", e1, e2))
+    ang = np.where(ang < 0, ang + 2 * np.pi, ang)
+    theta = np.bincount(quads.ravel(), weights=ang.ravel(), minlength=len(P))
+    ideal = np.maximum(1, np.round(theta[outer] / (np.pi / 2)))
+    return float(np.mean(valence[outer] != ideal))
 
 
 def quality(mesh, *, face_id: int | None = None) -> QualityReport:
@@ -197,6 +220,8 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
     inner = np.setdiff1d(used, np.flatnonzero(boundary))
     hist = {int(k): int(v) for k, v in zip(*np.unique(valence[inner], return_counts=True))}
     irregular = float(np.mean(valence[inner] != 4)) if len(inner) else 0.0
+    outer = np.intersect1d(used, np.flatnonzero(boundary))
+    irregular_boundary = _irregular_boundary(P, quads, normals, valence, outer)
     h = np.asarray(mesh.node_sizes)
     ratio_stats = dict(
         size_ratio_mean=float("nan"),
@@ -225,6 +250,7 @@ def quality(mesh, *, face_id: int | None = None) -> QualityReport:
         angle_max=float(eq["max_angle"].max()),
         valence=hist,
         irregular_fraction=irregular,
+        irregular_boundary_fraction=irregular_boundary,
         inverted=int(np.count_nonzero((sj <= 0) | (ratio <= 0))),
         order=mesh.order,
         jacobian_ratio_min=float(ratio.min()),

@@ -1,0 +1,125 @@
+"""Regularity of steeply graded faces (issue 16): the boundary trade and the boundary count."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from domains import CATALOGUE
+from shapely.geometry import box
+
+import cadquad
+import cadquad._lookahead as la
+from cadquad._geom2d import corner_jacobians
+from cadquad._lookahead import boundary_trade
+from cadquad._quality import unique_edges
+
+#: the README's strips (benchmarks/quality.py --strips): (width, height, h0, rate)
+STRIPS = {"strip_03": (0.3, 0.03, 0.3), "strip_04": (0.4, 0.04, 0.2)}
+
+
+def _strip(name):
+    height, h0, rate = STRIPS[name]
+    return box(0, 0, 1, height), lambda p: h0 + rate * np.asarray(p)[:, 1]
+
+
+def _boundary_irregular_reference(points, quads) -> float:
+    """Loop by loop: boundary nodes whose quad count is not max(1, round(angle / 90°))."""
+    edges, counts = unique_edges(quads)
+    boundary = set(edges[counts == 1].ravel().tolist())
+    angle = dict.fromkeys(boundary, 0.0)
+    count = dict.fromkeys(boundary, 0)
+    for q in quads.tolist():
+        for i, v in enumerate(q):
+            if v not in boundary:
+                continue
+            p, c, n = points[q[i - 1]], points[v], points[q[(i + 1) % 4]]
+            a = math.atan2(p[1] - c[1], p[0] - c[0]) - math.atan2(n[1] - c[1], n[0] - c[0])
+            angle[v] += a % (2 * math.pi)
+            count[v] += 1
+    bad = [v for v in boundary if count[v] != max(1, round(angle[v] / (math.pi / 2)))]
+    return len(bad) / len(boundary)
+
+
+#: (irregular interior share at most, measured) on the strips; before the trade
+#: 29.3 % and 14.9 %, gmsh 11.3 % and 12.3 %
+LIMITS = {"strip_03": 0.25, "strip_04": 0.14}
+
+
+@pytest.mark.parametrize("name", sorted(STRIPS))
+def test_boundary_trade_makes_the_graded_strips_more_regular(name, monkeypatch):
+    """Measured 24.1 % (was 29.3 %) and 13.4 % (was 14.9 %), worst SJ 0.654 and 0.751."""
+    geom, size = _strip(name)
+    on = cadquad.mesh(geom, size=size)
+    monkeypatch.setattr(la, "STEEP", math.inf)  # no node steep enough: the trade is off
+    off = cadquad.mesh(geom, size=size)
+    q_on, q_off = cadquad.quality(on), cadquad.quality(off)
+    assert q_on.irregular_fraction <= LIMITS[name] < q_off.irregular_fraction
+    # and not by pushing the defects onto the boundary alone: all nodes counted
+    n_in = sum(q_on.valence.values())
+    n_b = len(np.unique(on.quads)) - n_in
+    n_in_off = sum(q_off.valence.values())
+    n_b_off = len(np.unique(off.quads)) - n_in_off
+    all_on = q_on.irregular_fraction * n_in + q_on.irregular_boundary_fraction * n_b
+    all_off = q_off.irregular_fraction * n_in_off + q_off.irregular_boundary_fraction * n_b_off
+    assert all_on / (n_in + n_b) < all_off / (n_in_off + n_b_off)
+    assert q_on.inverted == 0 and corner_jacobians(on.points[:, :2], on.quads).min() >= 0.6
+
+
+def test_boundary_trade_leaves_a_uniform_size_alone():
+    """Without a steep size at the boundary there is nothing to trade (the plate's 5s stay)."""
+    d = CATALOGUE["rect_hole_coarse"]
+    m = cadquad.mesh(d.geometry, size=d.size)
+    P, Q = m.points[:, :2], m.quads
+    edges, counts = unique_edges(Q)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[edges[counts == 1].ravel()] = True
+    h = np.full(len(P), 0.1)
+    P2, Q2 = boundary_trade(P, Q, fixed, h)
+    assert np.array_equal(Q2, Q) and np.array_equal(P2, P)
+
+
+def test_boundary_trade_moves_fives_onto_a_steep_boundary_and_keeps_it_sound():
+    """On the made-up strip: fewer irregular interior nodes, boundary nodes unmoved, all valid."""
+    from cadquad._geometry import discretize_domain
+    from cadquad._makeup import make_up
+    from cadquad._sizes import as_size_function
+    from cadquad._split import SplitOptions, split_loops
+
+    geom, size = _strip("strip_03")
+    sf = as_size_function(size)
+    dom = discretize_domain(geom, sf, np.deg2rad(30.0))
+    P, Q, h = split_loops(dom.loops, sf, SplitOptions(), compiled=False)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[: sum(len(lp) for lp in dom.loops)] = True
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(la, "STEEP", math.inf)
+        P0, Q0, h0, f0 = make_up(P, Q, h, fixed)
+    P1, Q1 = boundary_trade(P0, Q0, f0, h0)
+    val0 = np.bincount(Q0.ravel(), minlength=len(P0))
+    val1 = np.bincount(Q1.ravel(), minlength=len(P1))
+    free0, free1 = ~f0 & (val0 > 0), ~f0 & (val1 > 0)
+    assert np.count_nonzero(val1[free1] != 4) < np.count_nonzero(val0[free0] != 4)
+    assert np.array_equal(P1[f0], P0[f0])
+    assert unique_edges(Q1)[1].max() <= 2
+    x, y = P1[Q1, 0], P1[Q1, 1]
+    assert (0.5 * (x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1) > 0).all()
+
+
+@pytest.mark.parametrize("name", ["strip_03", "rail_coarse"])
+def test_quality_counts_boundary_nodes_against_their_angle(name):
+    """``irregular_boundary_fraction`` equals a loop-by-loop count."""
+    if name in STRIPS:
+        geom, size = _strip(name)
+    else:
+        geom, size = CATALOGUE[name].geometry, CATALOGUE[name].size
+    m = cadquad.mesh(geom, size=size)
+    q = cadquad.quality(m)
+    ref = _boundary_irregular_reference(m.points[:, :2], m.quads)
+    assert q.irregular_boundary_fraction == pytest.approx(ref)
+
+
+def test_quality_of_a_grid_has_no_irregular_boundary_node():
+    q = cadquad.quality(cadquad.mesh(box(0, 0, 2, 1), size=0.25))
+    assert q.irregular_fraction == 0.0 and q.irregular_boundary_fraction == 0.0
