@@ -476,8 +476,10 @@ def steep_boundary(loops, size) -> bool:
     The face-level test for :func:`boundary_trade` (before any mesh): at each
     boundary node turning less than 45°, ``h`` there against ``h`` at the
     point ``h`` inward along the normal (loops run with the face on their
-    left).
+    left). A constant size is never steep.
     """
+    if getattr(size, "constant", None) is not None:
+        return False
     for X in loops:
         X = np.asarray(X, dtype=np.float64)
         a = X - np.roll(X, 1, axis=0)
