@@ -24,6 +24,7 @@ from ._objective import STRUCTURED_WEIGHTS
 from ._repair import pillow
 from ._smooth import smooth_points
 from ._split import SplitOptions, split_loops
+from ._swap import ideal_valence
 from ._worst import face_bound, improve_worst
 
 __all__ = ["FaceOptions", "mesh_face_loops"]
@@ -93,11 +94,12 @@ class FaceOptions:
         size asked there (``_mapped``, beyond the paper: a perfectly regular
         grid, at a fraction of the cost).
     boundary_trade : bool
-        Where the size grows steeply inward from a flat boundary, a small face
-        (``retry_below`` boundary nodes at most) is meshed once more with the
-        make-up's boundary trade (``_lookahead.boundary_trade``, beyond the
-        paper: 5s moved onto the boundary), kept if its worst element is as
-        good (within 0.01) as without.
+        Where the size falls steeply inward from a flat boundary (the coarse
+        side of a grading), a small face (``retry_below`` boundary nodes at
+        most) is meshed once more with the make-up's boundary trade
+        (``_lookahead.boundary_trade``, beyond the paper: 5s moved onto that
+        boundary), kept if it has fewer irregular nodes and its worst element
+        is as good (within 0.01) as without.
     worst_pass : bool
         After the pipeline, repair the quads whose worst corner is under
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
@@ -201,27 +203,44 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
 
         compiled = auto_kernels(nb) is not None
     # The boundary trade (more regular where the size grows steeply inward)
-    # is kept on small faces if its mesh is as good in worst element (within
-    # _REAL_GAIN) as the one without: the worst-element pass cannot always
-    # mend what a boundary node in three quads squeezes (rail_coarse: 0.559
-    # with the trade, 0.629 without)
-    trade = opt.boundary_trade and nb <= opt.retry_below and steep_boundary(loops, size)
-    out, error = None, None
-    for t in (False, True) if trade else (False,):
-        try:
-            got = _variants(loops, nb, size, replace(opt, boundary_trade=t), compiled)
-        except MeshingError as exc:
-            error = error or exc
-            continue
-        if out is None or got[0] >= out[0] - _REAL_GAIN:
-            out = got
-    if out is None:
-        raise error
-    return out[1:]
+    # remeshes the chosen variant once more with it, kept if that has fewer
+    # irregular nodes (boundary nodes counted against their angle) and is as
+    # good in worst element (within _REAL_GAIN): the worst-element pass cannot
+    # always mend what a boundary node in three quads squeezes (rail_coarse:
+    # 0.559 with the trade, 0.629 without). If that gains nothing, the other
+    # variants are tried with it too, and one kept only for a real gain, a
+    # tenth fewer irregular nodes: another split changes the mesh everywhere
+    # (the graded Kirsch plate, h0 = 0.003, rate 0.1: 150 against 154, but its
+    # first layer at the hole changed and its Kt error went +2.84 → +3.12 %)
+    out = _variants(loops, nb, size, replace(opt, boundary_trade=False), compiled)
+    if opt.boundary_trade and nb <= opt.retry_below and steep_boundary(loops, size):
+        n_out = _irregular(out, nb)
+        for single, need in ((True, n_out - 1), (False, int(0.9 * n_out))):
+            again = replace(opt, split=out[4] if single else opt.split, boundary_trade=True)
+            try:
+                alt = _variants(loops, nb, size, again, compiled, single=single)
+            except MeshingError:
+                continue
+            if alt[0] >= out[0] - _REAL_GAIN and _irregular(alt, nb) <= need:
+                out = alt
+                break
+    return out[1:4]
 
 
-def _variants(loops, nb, size, opt, compiled):
-    """``(worst SJ, points, quads, sizes)`` of the best variant, after the worst-element pass."""
+def _irregular(variant, nb) -> int:
+    """Nodes of a ``_variants`` mesh not in their ideal number of quads (boundary: by angle)."""
+    _, P, quads, _, _ = variant
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[:nb] = True
+    val = np.bincount(quads.ravel(), minlength=len(P))
+    return int(np.count_nonzero((val != ideal_valence(P, quads, fixed)) & (val > 0)))
+
+
+def _variants(loops, nb, size, opt, compiled, single=False):
+    """``(worst SJ, points, quads, sizes, split options)`` of the best variant (worst pass done).
+
+    ``single``: only ``opt.split``, no retry variant.
+    """
     # The guard against flat fixed corners trades constraint for quality, and
     # the weights of eq. (1) angles for structure; on small faces (cheap to
     # mesh several times) the alternatives are tried too and the valid mesh
@@ -230,9 +249,9 @@ def _variants(loops, nb, size, opt, compiled):
     # would trade a symmetric mesh for a marginally better one).
     # On larger faces they are tried only if the first variant fails.
     guards = [opt.split.flat_angle_guard]
-    guards += [g for g in opt.retry_guards if g != guards[0]]
+    guards += [g for g in opt.retry_guards if g != guards[0] and not single]
     weights = [opt.split.weights]
-    weights += [w for w in opt.retry_weights if w != weights[0]]
+    weights += [w for w in opt.retry_weights if w != weights[0] and not single]
     best, first_error = None, None
     lattices = {}
     bound = face_bound(loops)
@@ -248,16 +267,16 @@ def _variants(loops, nb, size, opt, compiled):
             continue
         worst = float(corner_jacobians(P, quads).min())
         if best is None or worst > best[0] + _REAL_GAIN:
-            best = (worst, P, quads, h)
+            best = (worst, P, quads, h, split)
     if best is None:
         raise first_error
-    worst, P, quads, h = best
+    worst, P, quads, h, split = best
     if opt.smooth and opt.worst_pass and worst < bound:
         P, quads, h = improve_worst(P, quads, h, nb, bound)
         if size.constant is None:
             h = size(P)
         worst = float(corner_jacobians(P, quads).min())
-    return worst, P, quads, h
+    return worst, P, quads, h, split
 
 
 def _sharp_tips(loops, tip_angle):

@@ -38,7 +38,10 @@ _SLACK = 0
 _RINGS = 3
 #: size gradient |∇h| (the size's relative change from one element to the
 #: next) from which ``boundary_trade`` counts a flat boundary node in three quads
-#: at a quarter: the benchmark's graded fields grow at 0.1 to 0.3 per unit
+#: at a quarter: the benchmark's graded fields grow at 0.1 to 0.3 per unit, a
+#: uniform size not at all (where the trade would only spread 5s onto the
+#: boundary: the plate with two holes 0.9 → 0.4 % irregular inside, but worst
+#: SJ 0.784 → 0.733 and edges in range 99.9 → 99.8 %)
 STEEP = 0.05
 #: spare incidence slots per node in the kernel beyond the largest valence
 #: (a collapse or a swap adds at most a few quads to a node)
@@ -420,24 +423,24 @@ def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch,
 def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUARD):
     """The look-ahead once more, pricing defects as the regularity count does.
 
-    Where the size changes fast (|∇h| of at least ``STEEP`` along a mesh edge
-    at a boundary node) the splitter ends columns at 3-5 pairs next to the
-    fine and the coarse edge, and no glide carries a pair along those edges
-    to a wall. A pair's 5 can sit on the edge instead, as gmsh's do: a flat
-    boundary node in three quads (three 60° corners, no worse a shape than an
-    interior 5), one interior node fewer out of the lattice. So this pass
-    runs the moves of :func:`lookahead_cleanup` (same guards and order) with
-    other costs: an irregular interior node costs 1 whatever its valence
-    (the count ``quality`` reports), such a flat boundary node in three quads
-    1/4, any other boundary node its squared deviation, as before. A move or
-    pair of moves that carries a 5 onto a steep flat boundary gains; so does
-    one that merges two 5s into a 6. Only the quads within ``_RINGS`` rings
+    On the coarse side of a steep grading (a flat boundary node with a mesh
+    edge to a finer node along which ``h`` falls by ``STEEP`` of the edge's
+    length or more) the splitter ends columns at 3-5 pairs a row or two
+    inside, and no glide carries a pair along that edge to a wall. A pair's 5
+    can sit on the edge instead, as gmsh's do: a flat boundary node in three
+    quads (three 60° corners, no worse a shape than an interior 5), one
+    interior node fewer out of the lattice. So this pass runs the moves of
+    :func:`lookahead_cleanup` (same guards and order) with other costs: an
+    irregular interior node costs 1 whatever its valence (the count
+    ``quality`` reports), such a boundary node in three quads 1/4, any other
+    boundary node its squared deviation, as before. A move or pair of moves
+    that carries a 5 onto that boundary gains; so does one that merges two
+    5s into a 6. The fine side is left alone: there the user asked for
+    resolution (and on the 1 × 0.3 strip the trade there too gave the same
+    count with fewer edges in range). Only the quads within ``_RINGS`` rings
     of the irregular free nodes within two rings of the boundary are loaded
-    (reference Python only). A face without a steep flat boundary node is
-    returned as it is: on a uniform size the trade would only spread 5s onto
-    the boundary (the plate with two holes: 0.9 % → 0.4 % irregular inside,
-    but edges in range 99.9 → 99.8 % and worst SJ 0.784 → 0.733).
-    Returns ``P, quads``.
+    (reference Python only). A face without such a node is returned as it is.
+    ``h``: the requested size at the nodes. Returns ``P, quads``.
     """
     P = np.array(P, dtype=np.float64, copy=True)
     quads = np.asarray(quads, dtype=np.int64)
@@ -461,17 +464,18 @@ def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUAR
 
 
 def _steep(P, quads, h, rate) -> np.ndarray:
-    """(N,) True at the nodes with a mesh edge along which ``|Δh| / length >= rate``."""
+    """(N,) True at the nodes with an edge to a finer node along which ``Δh / length >= rate``."""
     e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    e = np.concatenate([e, e[:, ::-1]])  # both ways: from e[:, 0] down to a finer e[:, 1]
     L = np.hypot(*(P[e[:, 0], :2] - P[e[:, 1], :2]).T)
-    g = np.abs(h[e[:, 0]] - h[e[:, 1]]) / np.where(L > 0, L, np.inf)
+    g = (h[e[:, 0]] - h[e[:, 1]]) / np.where(L > 0, L, np.inf)
     out = np.zeros(len(P))
-    np.maximum.at(out, e.ravel(), np.repeat(g, 2))
+    np.maximum.at(out, e[:, 0], g)
     return out >= rate
 
 
 def steep_boundary(loops, size) -> bool:
-    """Whether h grows by ``STEEP`` of itself or more one element inside a flat boundary node.
+    """Whether h falls by ``STEEP`` of itself or more one element inside a flat boundary node.
 
     The face-level test for :func:`boundary_trade` (before any mesh): at each
     boundary node turning less than 45°, ``h`` there against ``h`` at the
@@ -492,7 +496,7 @@ def steep_boundary(loops, size) -> bool:
         t = t / np.where(lt > 0, lt, 1)[:, None]
         h = np.asarray(size(X), dtype=np.float64)
         inner = X + h[:, None] * np.column_stack([-t[:, 1], t[:, 0]])
-        grow = np.abs(np.asarray(size(inner), dtype=np.float64) - h) / h
+        grow = (h - np.asarray(size(inner), dtype=np.float64)) / h
         if (flat & (grow >= STEEP)).any():
             return True
     return False

@@ -49,7 +49,7 @@ LIMITS = {"strip_03": 0.25, "strip_04": 0.14}
 
 @pytest.mark.parametrize("name", sorted(STRIPS))
 def test_boundary_trade_makes_the_graded_strips_more_regular(name, monkeypatch):
-    """Measured 24.1 % (was 29.3 %) and 13.4 % (was 14.9 %), worst SJ 0.654 and 0.751."""
+    """Measured 24.1 % (was 29.3 %) and 13.4 % (was 14.9 %), worst SJ 0.658 and 0.751."""
     geom, size = _strip(name)
     on = cadquad.mesh(geom, size=size)
     monkeypatch.setattr(la, "STEEP", math.inf)  # no node steep enough: the trade is off
