@@ -224,6 +224,8 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
             if alt[0] >= out[0] - _REAL_GAIN and _irregular(alt, nb) <= need:
                 out = alt
                 break
+            if single and len(alt[2]) == len(out[2]) and np.array_equal(alt[2], out[2]):
+                break  # nothing traded on this split: the others are not tried for it
     return out[1:4]
 
 
