@@ -234,7 +234,7 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
         raise first_error
     worst, P, quads, h = best
     if opt.smooth and opt.worst_pass and worst < bound:
-        P, quads, h = improve_worst(P, quads, h, nb, bound)
+        P, quads, h = improve_worst(P, quads, h, nb, bound, compiled=compiled)
         if size.constant is None:
             h = size(P)
     return P, quads, h

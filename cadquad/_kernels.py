@@ -62,6 +62,7 @@ _PUBLIC = (
     "shepard_refine",
     "shepard_charges",
     "locate_linear",
+    "minmax_sweep",
 )
 
 

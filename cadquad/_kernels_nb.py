@@ -2307,3 +2307,113 @@ def locate_linear(qx, qy, lo0, lo1, cell, n0, n1, start, members, p0, d1, d2, de
                 l2 = min(max(l2, 0.0), 1.0 - l1)
                 out[i] = v[t, 0] * (1 - l1 - l2) + v[t, 1] * l1 + v[t, 2] * l2
     return out
+
+
+# -- min-max smoothing (reference: ``_worst._sweep_colour`` / ``_soft_min``) ----
+# One node's star at a time (the nodes of a colour share no quad, so this is the
+# reference's batch node by node). The soft minimum sums its exponentials in
+# numpy's pairwise order (``_pairwise_sum``); numba's exp is libm's, which can
+# differ from numpy's SIMD exp in the last bit (in 5 % of random arguments), so
+# a near tie between two directions could go the other way; the meshes of the
+# real parts and the catalogue came out identical all the same.
+
+
+@nb.njit(cache=True)
+def _pairwise_sum(a, n):
+    """numpy's ``pairwise_sum`` of ``a[:n]``, ``n <= 128``: the order ``ndarray.sum`` adds in."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[0], a[1], a[2], a[3]
+    r4, r5, r6, r7 = a[4], a[5], a[6], a[7]
+    i = 8
+    while i < n - n % 8:
+        r0 += a[i]
+        r1 += a[i + 1]
+        r2 += a[i + 2]
+        r3 += a[i + 3]
+        r4 += a[i + 4]
+        r5 += a[i + 5]
+        r6 += a[i + 6]
+        r7 += a[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[i]
+        i += 1
+    return res
+
+
+@nb.njit(cache=True)
+def _star_soft_min(P, star, pad, at, x, y, tau, sj):
+    """Reference: ``_worst._soft_min`` of one star (``K`` quads) with its node at ``(x, y)``."""
+    K = star.shape[0]
+    qx = np.empty(4)
+    qy = np.empty(4)
+    m = np.inf
+    for k in range(K):
+        for c in range(4):
+            if at[k, c]:
+                qx[c] = x
+                qy[c] = y
+            else:
+                qx[c] = P[star[k, c], 0]
+                qy[c] = P[star[k, c], 1]
+        for c in range(4):
+            if pad[k]:
+                s = 2.0  # a filler never is the worst
+            else:
+                cn = (c + 1) % 4
+                cp = (c + 3) % 4
+                ax = qx[cn] - qx[c]
+                ay = qy[cn] - qy[c]
+                bx = qx[cp] - qx[c]
+                by = qy[cp] - qy[c]
+                cr = ax * by - ay * bx
+                nn = np.sqrt((ax * ax + ay * ay) * (bx * bx + by * by))
+                s = cr / nn if nn > 0 else -1.0
+            sj[4 * k + c] = s
+            if s < m:
+                m = s
+    for i in range(4 * K):
+        sj[i] = np.exp(-(sj[i] - m) / tau)
+    return m - tau * np.log(_pairwise_sum(sj, 4 * K))
+
+
+@nb.njit(cache=True)
+def minmax_sweep(P, nodes, stars, pad, at, step0, tau, dirs, halvings, tries, gain):
+    """Reference: ``_worst._sweep_colour``, the pattern search of one colour; moves ``P``.
+
+    Returns whether any node moved.
+    """
+    D = dirs.shape[0]
+    sj = np.empty(4 * stars.shape[1])
+    moved = False
+    for i in range(nodes.shape[0]):
+        v = nodes[i]
+        star, pd, a = stars[i], pad[i], at[i]
+        cur = _star_soft_min(P, star, pd, a, P[v, 0], P[v, 1], tau, sj)
+        step = step0[i]
+        for _ in range(halvings):
+            for _ in range(tries):
+                x0 = P[v, 0]
+                y0 = P[v, 1]
+                bx = 0.0
+                by = 0.0
+                best = -np.inf
+                for d in range(D):
+                    x = x0 + step * dirs[d, 0]
+                    y = y0 + step * dirs[d, 1]
+                    val = _star_soft_min(P, star, pd, a, x, y, tau, sj)
+                    if d == 0 or val > best:  # np.argmax: the first of the best
+                        best, bx, by = val, x, y
+                if not best > cur + gain:
+                    break
+                P[v, 0] = bx
+                P[v, 1] = by
+                cur = best
+                moved = True
+            step *= 0.5
+    return moved

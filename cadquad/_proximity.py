@@ -35,7 +35,6 @@ __all__ = ["proximity_caps"]
 REACH = 1.0
 LOW = 0.25
 HIGH = 0.5
-_CHUNK = 2048  # samples per block of the pairwise distances
 _SPACING = 0.25  # the samples are thinned to about this fraction of h apart
 _STRIP = 0.9  # a loop near another over this share of its samples bounds a strip: no cap
 
@@ -49,14 +48,42 @@ def _thinned(X: np.ndarray, h: np.ndarray):
     return X[keep], h[keep]
 
 
-def _nearest_other(points: np.ndarray, loop_of: np.ndarray) -> np.ndarray:
-    """Distance from each sample to the nearest sample of another loop (inf if none)."""
+def _nearest_other(points: np.ndarray, loop_of: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Distance from each sample to the nearest sample of another loop, where under ``reach``.
+
+    Exact for every sample whose nearest other-loop sample is nearer than
+    ``reach.max()``; for the others some distance at least that, or inf. The
+    samples are binned in a uniform grid of that cell, so only samples in
+    neighbouring cells are compared (near-linear, where all pairs were
+    quadratic); each distance is the same ``norm`` of the same difference as
+    between all pairs, so the caps are the same to the bit.
+    """
     out = np.full(len(points), np.inf)
-    for a in range(0, len(points), _CHUNK):
-        P = points[a : a + _CHUNK]
-        d = np.linalg.norm(P[:, None, :] - points[None, :, :], axis=2)
-        d[loop_of[a : a + _CHUNK, None] == loop_of[None, :]] = np.inf
-        out[a : a + _CHUNK] = d.min(1)
+    # a hair over the largest reach: a pair nearer than it is in neighbouring cells
+    # even where the floor of a coordinate rounds
+    cell = float(reach.max()) * (1 + 1e-9)
+    if not len(points) or not cell > 0:
+        return out
+    key = np.floor((points - points.min(0)) / cell).astype(np.int64) + 1  # >= 1: room for -1
+    dims = key.max(0) + 2
+    cid = (key[:, 0] * dims[1] + key[:, 1]) * dims[2] + key[:, 2]
+    order = np.argsort(cid, kind="stable")
+    sorted_cid = cid[order]
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dz in (-1, 0, 1):
+                nid = cid + (dx * dims[1] + dy) * dims[2] + dz
+                lo = np.searchsorted(sorted_cid, nid, side="left")
+                cnt = np.searchsorted(sorted_cid, nid, side="right") - lo
+                if not cnt.any():
+                    continue
+                i = np.repeat(np.arange(len(points)), cnt)
+                # j runs over each sample's neighbour cell: lo[i] + 0, 1, ..., cnt[i] - 1
+                start = np.repeat(np.cumsum(cnt) - cnt, cnt)
+                j = order[np.repeat(lo, cnt) + np.arange(len(i)) - start]
+                other = loop_of[i] != loop_of[j]
+                i, j = i[other], j[other]
+                np.minimum.at(out, i, np.linalg.norm(points[i] - points[j], axis=1))
     return out
 
 
@@ -97,7 +124,7 @@ def proximity_caps(loops, sizes, reach: float = REACH, low: float = LOW, high: f
     P = np.concatenate([x for x, _ in thin])
     h = np.concatenate([s for _, s in thin])
     loop_of = np.repeat(np.arange(len(thin)), [len(x) for x, _ in thin])
-    d = _nearest_other(P, loop_of)
+    d = _nearest_other(P, loop_of, reach * h)
     near = d < reach * h
     # a loop near another along (nearly) all its length bounds a strip (an annulus, a
     # wall between rooms), not a gap: capping it refines the whole strip, and its

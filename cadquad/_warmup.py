@@ -6,10 +6,11 @@ the real pipeline, so every kernel is compiled with the argument types the
 pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
-calls directly), and the size fields' kernels. While it runs, a lock file
-in the temporary directory holds its pid, so a second run of cadquad waits
-for it instead of compiling again. It runs at a lower priority (``nice``),
-so the run that started it keeps the CPU it needs.
+calls directly), the size fields' kernels and the worst pass's pattern
+search. While it runs, a lock file in the temporary directory holds its pid,
+so a second run of cadquad waits for it instead of compiling again. It runs
+at a lower priority (``nice``), so the run that started it keeps the CPU it
+needs.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ def warm_up() -> None:
 
     from ._api import mesh
     from ._sizes import BackgroundMesh, BoundarySizes
+    from ._worst import improve_worst
 
     graded = box(0, 0, 1, 0.4).difference(Point(0.7, 0.2).buffer(0.08))
     mesh(graded, size=lambda p: 0.02 + 0.15 * p[:, 1], compiled=True)
@@ -41,6 +43,15 @@ def warm_up() -> None:
     ring = np.column_stack([np.cos(ring), np.sin(ring)])
     BoundarySizes(ring, 0.1 + 0.1 * ring[:, 0] ** 2)(q)
     BackgroundMesh([[0, 0], [1, 0], [0, 1]], [[0, 1, 2]], [0.1, 0.2, 0.3])(q)
+    # the worst pass's pattern search (``minmax_sweep``): a 2 x 2 grid whose middle
+    # node is pushed into a corner quad, so min-max smoothing has a quad to lift
+    x = np.array([0.0, 0.5, 1.0])
+    P = np.array([[a, b] for a in x for b in x])  # node 3 i + j at (x_i, x_j)
+    quads = np.array([[0, 3, 4, 1], [3, 6, 7, 4], [4, 7, 8, 5], [1, 4, 5, 2]])
+    order = np.array([0, 1, 2, 3, 5, 6, 7, 8, 4])  # the boundary nodes first
+    P = P[order]
+    P[8] = [0.1, 0.12]
+    improve_worst(P, np.argsort(order)[quads], np.full(9, 0.5), 8, 0.6, compiled=True)
 
 
 #: niceness of the warm-up: it yields the CPU to the run that started it

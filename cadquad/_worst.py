@@ -25,7 +25,9 @@ smoothed and the one with the best worst corner kept; boundary nodes never
 move (faces that share a CAD edge share its nodes). The work of a face is
 capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
 face the pass cannot mend (a topological cause no swap or pillow reaches)
-keeps the best mesh found when the cap is spent.
+keeps the best mesh found when the cap is spent. The pattern search runs in
+a numba kernel when the pipeline's kernels are in use (``compiled``), else in
+numpy (the reference).
 """
 
 from __future__ import annotations
@@ -69,10 +71,15 @@ _WORK_PER_QUAD = 0.5
 
 
 class _Work:
-    """What is left of a face's work cap (node moves); spent by ``_sweep_colour``."""
+    """What is left of a face's work cap (node moves), spent by ``_sweep_colour``.
 
-    def __init__(self, left=np.inf):
+    ``kern`` are the compiled kernels that spend it (``_kernels_nb.minmax_sweep``),
+    or ``None`` for the numpy reference.
+    """
+
+    def __init__(self, left=np.inf, kern=None):
         self.left = left
+        self.kern = kern
 
     @property
     def spent(self) -> bool:
@@ -127,7 +134,8 @@ class _Colour:
         k = np.arange(cnt.max())
         self.nodes = nodes
         self.pad = k[None, :] >= cnt[:, None]
-        self.stars = quads[qid[ptr[nodes][:, None] + np.minimum(k[None, :], cnt[:, None] - 1)]]
+        star = quads[qid[ptr[nodes][:, None] + np.minimum(k[None, :], cnt[:, None] - 1)]]
+        self.stars = star.astype(np.int64, copy=False)  # the kernel's one signature
         self.at = self.stars == nodes[:, None, None]  # (c, K, 4): where the node sits
         # first step: a quarter of the mean distance to the star's other corners
         X = P[self.stars]
@@ -142,8 +150,20 @@ _DIR = np.column_stack(
 
 
 def _sweep_colour(P, col, tau, work):
-    """Pattern search of every node of ``col`` at once (they share no quad); in place."""
+    """Pattern search of every node of ``col`` at once (they share no quad); in place.
+
+    With ``work.kern`` the compiled transcription (``_kernels_nb.minmax_sweep``)
+    does it node by node, summing in numpy's order; only its exp (libm's) may
+    differ from numpy's in the last bit, so a near tie between two directions
+    could go the other way (on the real parts and the catalogue the meshes came
+    out identical; see README).
+    """
     work.left -= len(col.nodes)
+    if work.kern is not None:
+        return work.kern.minmax_sweep(
+            P, col.nodes, col.stars, col.pad, col.at, col.step0, tau, _DIR,
+            _HALVINGS, _TRIES, _GAIN,
+        )  # fmt: skip
     X = P[col.stars]  # (c, K, 4, 2)
     cur = _soft_min(X, col.pad, tau)
     step = col.step0.copy()
@@ -191,7 +211,8 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
     mask = np.zeros(n, dtype=bool)
     mask[nodes] = True
     colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(quads, mask) if len(c)]
-    best = (float(corner_jacobians(P, quads[region]).min()), P.copy())
+    rq = quads[region]
+    best = (float(corner_jacobians(P, rq).min()), P.copy())
     start = P
     for from_best, schedule in schedules or _SCHEDULES:
         P = (best[1] if from_best else start).copy()
@@ -203,7 +224,7 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
                     if work.spent:
                         break
                     moved |= _sweep_colour(P, col, tau, work)
-                worst = float(corner_jacobians(P, quads[region]).min())
+                worst = float(corner_jacobians(P, rq).min())
                 stalled = 0 if worst > best[0] + _GAIN else stalled + 1
                 if worst > best[0]:
                     best = (worst, P.copy())
@@ -316,7 +337,7 @@ def _angle_swaps(P, quads, fixed, bound, work):
     return w, Ps, Qs
 
 
-def improve_worst(P, quads, h, n_fixed, bound, sj=None):
+def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     """Raise the quads under ``bound`` (see the module docstring); return ``P, quads, h``.
 
     ``P[:n_fixed]`` are the fixed boundary nodes; ``sj`` the corner scaled
@@ -324,7 +345,8 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
     of the quad they come from; the caller re-evaluates the field if it moved
     nodes. Returns the inputs themselves when no quad is under the bound.
     The work is capped (``_WORK_BASE``): a face that spends it keeps the best
-    mesh found until then.
+    mesh found until then. ``compiled``: the pattern search in numba (when
+    installed) instead of the numpy reference.
     """
     if sj is None:
         sj = corner_jacobians(P, quads)
@@ -332,7 +354,12 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None):
         return P, quads, h
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:n_fixed] = True
-    work = _Work(_WORK_BASE + _WORK_PER_QUAD * len(quads))
+    kern = None
+    if compiled:
+        from ._kernels import get_kernels
+
+        kern = get_kernels()
+    work = _Work(_WORK_BASE + _WORK_PER_QUAD * len(quads), kern)
     # candidates: the mesh as it is, with swaps near its bad quads, and with
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)

@@ -40,3 +40,31 @@ def test_a_small_bore_beside_a_large_one_gets_the_nodes_its_gap_needs(monkeypatc
     without = cadquad.quality(cadquad.mesh(plate, size=5.0)).sj_min
     assert with_caps >= 0.5
     assert with_caps > without + 0.1
+
+
+def _nearest_other_all_pairs(points, loop_of, reach):
+    """The all-pairs reference of ``_nearest_other`` (what it was before the grid)."""
+    d = np.linalg.norm(points[:, None, :] - points[None, :, :], axis=2)
+    d[loop_of[:, None] == loop_of[None, :]] = np.inf
+    return d.min(1)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_grid_gives_the_caps_of_all_pairs(seed, monkeypatch):
+    """Random wiggly loops, some within reach of another, graded h: the same caps, bit for bit."""
+    import cadquad._proximity as prox
+
+    rng = np.random.default_rng(seed)
+    loops, sizes = [], []
+    for _ in range(rng.integers(2, 6)):
+        n = int(rng.integers(20, 300))
+        t = np.sort(rng.random(n)) * 2 * np.pi
+        r = rng.uniform(0.5, 4.0) * (1 + 0.2 * np.sin(rng.integers(1, 7) * t))
+        c = rng.uniform(-3, 3, 3) * [1, 1, 0.2]
+        loops.append(c + np.column_stack([r * np.cos(t), r * np.sin(t), 0.3 * np.sin(2 * t)]))
+        sizes.append(rng.uniform(0.1, 1.5) * (1 + 0.5 * rng.random(n)))
+    grid = proximity_caps(loops, sizes)
+    monkeypatch.setattr(prox, "_nearest_other", _nearest_other_all_pairs)
+    brute = proximity_caps(loops, sizes)
+    assert len(brute[0]) > 0  # the loops do come near: there is something to compare
+    assert np.array_equal(grid[0], brute[0]) and np.array_equal(grid[1], brute[1])

@@ -102,7 +102,7 @@ def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
     d = CATALOGUE["rect_hole_coarse"]  # 0.263 before the pass; needs ~1,200 moves to reach 0.6
     captured = {}
 
-    def record(P, quads, h, n_fixed, bound, sj=None):
+    def record(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         captured["face"] = (P, quads, h, n_fixed, bound)
         return P, quads, h
 
@@ -137,3 +137,63 @@ def test_a_sliver_tooth_is_the_face_s_worst_corner_and_nothing_else_is_worse():
     q = cadquad.quality(mesh)
     assert q.sj_min > 0
     assert q.sj_min == pytest.approx(np.sin(np.radians(5.0)), abs=1e-6)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_pattern_search_kernel_makes_the_reference_s_moves(seed):
+    """``_kernels_nb.minmax_sweep`` against ``_sweep_colour``'s numpy on unrepaired meshes."""
+    from cadquad._kernels import get_kernels
+    from cadquad._smooth import color_nodes
+    from cadquad._worst import _Colour, _soft_min, _stars, _sweep_colour, _Work
+
+    kern = get_kernels()
+    if kern is None:
+        pytest.skip("numba is not installed")
+    d = CATALOGUE[["l_bracket_coarse", "coastline_coarse", "rail_coarse", "gear_coarse"][seed]]
+    mesh = cadquad.mesh(d.geometry, size=d.size, worst_pass=False)
+    P, Q = np.ascontiguousarray(mesh.points[:, :2]), mesh.quads.astype(np.int64)
+    ptr, qid = _stars(Q, len(P))
+    free = ~np.asarray(mesh.boundary, dtype=bool)
+    cols = [_Colour(c, Q, ptr, qid, P) for c in color_nodes(Q, free)]
+    assert max(col.pad.sum() for col in cols) > 0  # some stars are padded
+    # one soft minimum, node at its place: the same to rounding (numba's exp is libm's)
+    col = cols[0]
+    for i, v in enumerate(col.nodes):
+        ref = _soft_min(P[col.stars[i]], col.pad[i], 0.03)
+        sj = np.empty(4 * col.stars.shape[1])
+        got = kern._star_soft_min(P, col.stars[i], col.pad[i], col.at[i], *P[v], 0.03, sj)
+        assert got == pytest.approx(float(ref), abs=1e-14)
+    # whole sweeps, colour after colour at the schedule's temperatures: the same moves
+    Pr, Pk = P.copy(), P.copy()
+    moved = []
+    for tau in (0.2, 0.03, 0.01):
+        for col in cols:
+            a = _sweep_colour(Pr, col, tau, _Work())
+            b = _sweep_colour(Pk, col, tau, _Work(kern=kern))
+            assert a == b
+            moved.append(a)
+    assert any(moved)
+    assert np.array_equal(Pr, Pk)
+
+
+def test_the_pipeline_s_pass_gives_the_same_mesh_with_and_without_the_kernel(monkeypatch):
+    """``rect_hole_coarse`` (under its bound before the pass): compiled and numpy alike."""
+    from cadquad._kernels import get_kernels
+
+    kern = get_kernels()
+    if kern is None:
+        pytest.skip("numba is not installed")
+    calls = []
+    sweep = kern.minmax_sweep
+
+    def counted(*args):
+        calls.append(len(args[1]))
+        return sweep(*args)
+
+    monkeypatch.setattr(kern, "minmax_sweep", counted)
+    d = CATALOGUE["rect_hole_coarse"]
+    fast = cadquad.mesh(d.geometry, size=d.size, compiled=True)
+    assert calls  # the pass ran, through the kernel
+    ref = cadquad.mesh(d.geometry, size=d.size, compiled=False)
+    assert np.array_equal(fast.quads, ref.quads)
+    assert np.array_equal(fast.points, ref.points)
