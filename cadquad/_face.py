@@ -285,7 +285,7 @@ def _variants(loops, nb, size, opt, compiled, single=False):
         raise first_error
     worst, P, quads, h, split = best
     if opt.smooth and opt.worst_pass and worst < bound:
-        P, quads, h = improve_worst(P, quads, h, nb, bound)
+        P, quads, h = improve_worst(P, quads, h, nb, bound, compiled=compiled)
         if size.constant is None:
             h = size(P)
         worst = float(corner_jacobians(P, quads).min())
