@@ -275,6 +275,8 @@ def mesh_brep(
         for fid in faces_using(wires_of(model.faces), [eid]):
             fail(fid, exc)
 
+    # and strips narrower than h: their sides' counts tied, nodes matched (cadquad._strips)
+    disc.match_strips(model.faces.values())
     disc.place(disc.counts(), eids, on_error=edge_failed if errors == "skip" else None)
     if not model.faces:
         raise CADError(f"no face could be meshed: {failed}")

@@ -162,9 +162,11 @@ def sample_edge(model, edge, sf: SizeFunction):
     return curve
 
 
-def place_edge(model, edge, curve):
-    """The nodes of ``edge`` for its count ``edge.n`` (eq. 25, 26), the ends on its vertices."""
-    s_nodes = place_by_size(edge.s, edge.h, edge.n)
+def place_edge(model, edge, curve, s_nodes=None):
+    """The nodes of ``edge`` for its count ``edge.n`` (eq. 25, 26), the ends on its vertices;
+    or at the arc lengths ``s_nodes``, if given."""
+    if s_nodes is None:
+        s_nodes = place_by_size(edge.s, edge.h, edge.n)
     params, pts = curve.at_lengths(edge, s_nodes)
     # the end nodes are the vertices, shared with every other edge that meets there
     pts[0] = model.vertex_point(edge.v_first)
@@ -221,6 +223,7 @@ class Discretization:
         self.n = None
         self.orphans = 0
         self.repaired: set[int] = set()
+        self.strips = None  # the tied edges of strips narrower than h (match_strips)
         self._array = None
 
     # -- the size field --------------------------------------------------------
@@ -296,38 +299,68 @@ class Discretization:
         return incidence(wires_of(self.model.faces), self.col)
 
     def counts(self, free=None) -> np.ndarray:
-        """Segment counts with even faces; after a repair only ``free`` edges change if they can."""
+        """Segment counts with even faces; after a repair only ``free`` edges change if they can.
+
+        Edges tied by :meth:`match_strips` are one unknown: one count for all of them.
+        """
         from ._parity import face_totals, toggle_costs, toggle_edges
 
         nstar = np.array([self.model.edges[e].nstar for e in self.eids])
         minimum = np.array([self.mins[e] for e in self.eids])
         n_faces, use_face, use_edge = self._uses()
-        if free is None:
-            n = segment_counts(nstar, minimum)
-            return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
-        loose = np.zeros(len(self.eids), dtype=bool)
-        loose[[self.col[e] for e in free]] = True
-        n = self.n.copy()
-        n[loose] = segment_counts(nstar[loose], minimum[loose])
+        if self.strips is None:
+            if free is None:
+                n = segment_counts(nstar, minimum)
+                return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
+            group, costs = np.arange(len(self.eids)), toggle_costs
+            n_star, low = nstar, minimum
+        else:  # one unknown per tied set, toggled at the cost of all its edges
+            group = self.strips.group
+            use_edge = group[np.asarray(use_edge, dtype=np.int64)]
+            n_star, low = self.strips.tied(nstar, minimum)
+
+            def costs(n, _nstar, _minimum):
+                return self.strips.toggle_costs(n, nstar, minimum)
+
+        loose = np.ones(len(n_star), dtype=bool)
+        n = segment_counts(n_star, low)
+        if free is not None:
+            loose[:] = False
+            loose[group[[self.col[e] for e in free]]] = True
+            n[group] = self.n
+            n[loose] = segment_counts(n_star[loose], low[loose])
         odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
         if odd.any():
-            cost, step = toggle_costs(n, nstar, minimum)
+            cost, step = costs(n, n_star, low)
             cost = cost + np.where(loose, 0.0, _FIXED_COST)
             toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
             n = n + np.where(toggles, step, 0)
-        return n
+        return n[group]
+
+    def match_strips(self, faces):
+        """Tie the counts of edge pairs across strips narrower than the size and place the
+        second of each pair at its partner's projections (:mod:`cadquad._strips`)."""
+        from ._strips import Strips, strip_pairs
+
+        pairs = strip_pairs(self.model, faces)
+        if pairs:
+            lengths = {e: self.model.edges[e].length for e in self.eids}
+            self.strips = Strips(pairs, self.eids, lengths)
+        return pairs
 
     def place(self, n, eids, on_error=None):
         """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
         an edge the kernel could not place nodes on (``errors="skip"``), instead of raising."""
         self.n = np.asarray(n, dtype=np.int64)
+        if self.strips is not None:
+            eids = self.strips.ordered(eids)
         for eid in eids:
             edge = self.model.edges[eid]
             if edge.nodes is not None:
                 self.orphans += len(edge.nodes) - 2
             edge.n = int(self.n[self.col[eid]])
             try:
-                place_edge(self.model, edge, self.curves[eid])
+                place_edge(self.model, edge, self.curves[eid], self._matched(edge))
             except CADError as exc:
                 if on_error is None:
                     raise
@@ -341,6 +374,17 @@ class Discretization:
             ).astype(np.int64)
             self.points.append(edge.points[1:-1])
         self._array = None
+
+    def _matched(self, edge):
+        """Arc lengths of ``edge``'s nodes across a strip from its partner's, or None."""
+        if self.strips is None or edge.eid not in self.strips.parent:
+            return None
+        from ._strips import projected_lengths
+
+        partner = self.model.edges[self.strips.parent[edge.eid]]
+        if partner.nodes is None or partner.n != edge.n:
+            return None
+        return projected_lengths(partner.points, edge)
 
     def point_array(self) -> np.ndarray:
         if self._array is None:
@@ -358,6 +402,8 @@ class Discretization:
         old = self.n
         n = self.counts(reached)
         changed = set(reached) | {e for e in self.eids if n[self.col[e]] != old[self.col[e]]}
+        if self.strips is not None:  # an edge placed from a changed one is placed again
+            changed |= self.strips.followers(changed)
         self.place(n, sorted(changed))
         self.repaired |= set(faces_using(wires_of(self.model.faces), changed))
         return changed

@@ -1,0 +1,84 @@
+"""Strips narrower than the size: the two sides' counts tied and their nodes matched
+(``cadquad._strips``; issue 14 bar 1: as_house_walls' floor plan, the tea cup's fillets)."""
+
+import numpy as np
+import pytest
+
+cq = pytest.importorskip("cadquery")
+
+import cadquad  # noqa: E402
+
+H = 1.0
+WALL = 0.4  # the strips are 0.4 h wide: one quad across
+
+
+def _edges_of(mesh, fid):
+    """Per CAD edge of face ``fid``: its node points, first to last."""
+    on = {int(e) for e in mesh.faces[fid].edge_ids if e >= 0}
+    return {e: mesh.points[mesh.edge_nodes[e]] for e in on}
+
+
+def _strip_faces(mesh, width):
+    """The faces whose area is about their boundary length / 2 times ``width``."""
+    out = []
+    for fid, fm in mesh.faces.items():
+        pts = mesh.points[fm.nodes]
+        area = sum(
+            0.5 * np.linalg.norm(np.cross(pts[q[2]] - pts[q[0]], pts[q[3]] - pts[q[1]]))
+            for q in fm.quads
+        )
+        perimeter = sum(
+            np.linalg.norm(np.diff(p, axis=0), axis=1).sum() for p in _edges_of(mesh, fid).values()
+        )
+        if area < 0.6 * width * perimeter:
+            out.append(fid)
+    return out
+
+
+def test_frame_walls_thinner_than_h_are_matched_rectangles():
+    # a rectangular frame whose walls are 0.4 h wide, extruded 3 h: top and bottom are strips
+    shape = cq.Workplane().rect(10 + 2 * WALL, 6 + 2 * WALL).rect(10, 6).extrude(3)
+    mesh = cadquad.mesh(shape, size=H)
+    strips = _strip_faces(mesh, WALL)
+    assert len(strips) == 2
+    for fid in strips:
+        edges = _edges_of(mesh, fid)
+        assert len(edges) == 8
+        for e, pts in edges.items():
+            d = pts[-1] - pts[0]
+            d /= np.linalg.norm(d)
+            # the parallel edge across the wall: same count, nodes across each other
+            across = [
+                o
+                for o, q in edges.items()
+                if o != e
+                and abs(abs(np.dot(d, (q[-1] - q[0]) / np.linalg.norm(q[-1] - q[0]))) - 1) < 1e-9
+                and abs(np.linalg.norm(np.cross(q[0] - pts[0], d)) - WALL) < 1e-6
+            ]
+            assert len(across) == 1, (fid, e)
+            other = edges[across[0]]
+            assert len(other) == len(pts), (fid, e, across[0])
+            # the inner nodes of the shorter side lie across from the longer side's
+            short, long_ = sorted((pts, other), key=lambda p: np.linalg.norm(p[-1] - p[0]))
+            t_short = np.sort((short[1:-1] - pts[0]) @ d)
+            t_long = np.sort((long_ - pts[0]) @ d)
+            gap = np.abs(t_short[:, None] - t_long[None, :]).min(axis=1)
+            assert np.median(gap) < 1e-6, (fid, e, gap)
+        # staggered (counted and placed each side by its own length): 0.411
+        assert cadquad.quality(mesh, face_id=fid).sj_min > 0.6
+
+
+def test_thin_annulus_has_matched_circles():
+    # a tube of wall 0.4 h: its ends are annuli, closed edges of 34 and 31.4 h
+    shape = cq.Workplane().circle(5 + WALL).circle(5).extrude(3)
+    mesh = cadquad.mesh(shape, size=H)
+    strips = _strip_faces(mesh, WALL)
+    assert len(strips) == 2
+    for fid in strips:
+        circles = list(_edges_of(mesh, fid).values())
+        assert len(circles) == 2 and len(circles[0]) == len(circles[1])
+        # every node of one circle at the polar angle of a node of the other (up to the
+        # chords the projection runs on; staggered: up to half a segment)
+        ang = [np.sort(np.arctan2(c[:-1, 1], c[:-1, 0])) for c in circles]
+        assert np.abs(ang[0] - ang[1]).max() < 0.05 * 2 * np.pi / len(ang[0])
+        assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
