@@ -75,6 +75,44 @@ def _cover(pa, ha, pb, length):
     return cover if (1.0 - cover) * length <= OVERHANG * float(ha.max()) else 0.0
 
 
+def _face_polygon(model, face):
+    """A planar face in its plane frame, from its edges' samples (for the inside test)."""
+    import shapely
+
+    rings = []
+    for wire in face.wires:
+        pts = (
+            np.concatenate([model.edges[e].samples[:: 1 if fwd else -1] for e, fwd in wire])
+            - face.origin
+        )
+        rings.append(np.column_stack([pts @ face.x_axis, pts @ face.y_axis]))
+    rings.sort(key=lambda r: -abs(shapely.Polygon(r).area))
+    return shapely.Polygon(rings[0], rings[1:])
+
+
+def _inside(model, face, poly, pa, pb) -> bool:
+    """Whether the strip between samples ``pa`` and the polyline ``pb`` is on the face
+    (planar faces; the stroke of an engraved letter is a strip of the hole, not the face)."""
+    import shapely
+
+    take = pa[np.linspace(0, len(pa) - 1, min(len(pa), 9)).astype(int)[1:-1]]
+    if not len(take):
+        return True
+    a, b = pb[:-1], pb[1:]
+    d = b - a
+    t = np.clip(
+        np.einsum("kij,ij->ki", take[:, None] - a[None], d)
+        / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300),
+        0.0,
+        1.0,
+    )
+    foot = a[None] + t[..., None] * d[None]
+    j = np.argmin(np.linalg.norm(take[:, None] - foot, axis=2), axis=1)
+    mid = 0.5 * (take + foot[np.arange(len(take)), j]) - face.origin
+    inside = shapely.contains_xy(poly, mid @ face.x_axis, mid @ face.y_axis)
+    return bool(inside.mean() > 0.5)
+
+
 def strip_pairs(model, faces) -> list[tuple[int, int]]:
     """Per face, its pairs of edges that bound a strip narrower than the size.
 
@@ -83,7 +121,8 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
     parallel, along at least :data:`COVER` of its length and all of it but
     :data:`OVERHANG` sizes, and the sizes along both are within
     :data:`GRADED` of each other (a graded strip is left alone), their ideal
-    counts within :data:`COUNTS`. Each edge pairs
+    counts within :data:`COUNTS` (and two or more), and (planar faces) the face between them.
+    Each edge pairs
     with at most one edge per face (the best covered first).
     """
     pairs = set()
@@ -98,6 +137,7 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
         low = {e: float(edges[e].h.min()) for e in eids}
         box = {e: (thin[e][0].min(0) - pad[e], thin[e][0].max(0) + pad[e]) for e in eids}
         found = []
+        poly = None
         for i, a in enumerate(eids):
             for b in eids[i + 1 :]:
                 ea, eb = edges[a], edges[b]
@@ -111,12 +151,19 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
                     continue
                 if max(ea.nstar, eb.nstar) > COUNTS * min(ea.nstar, eb.nstar):
                     continue
+                if min(ea.nstar, eb.nstar) < 1.5:
+                    continue  # one segment each: no inner node to match
                 ca = _cover(*thin[a], thin[b][0], ea.length)
                 if ca < COVER:
                     continue
                 cb = _cover(*thin[b], thin[a][0], eb.length)
-                if cb >= COVER:
-                    found.append((min(ca, cb), a, b))
+                if cb < COVER:
+                    continue
+                if face.smap is None:
+                    poly = _face_polygon(model, face) if poly is None else poly
+                    if not _inside(model, face, poly, thin[a][0], thin[b][0]):
+                        continue
+                found.append((min(ca, cb), a, b))
         taken = set()
         for _, a, b in sorted(found, reverse=True):
             if a not in taken and b not in taken:
