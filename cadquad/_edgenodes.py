@@ -313,10 +313,12 @@ class Discretization:
                 n = segment_counts(nstar, minimum)
                 return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
             group, costs = np.arange(len(self.eids)), toggle_costs
-            n_star, low = nstar, minimum
+            n_star, low, offset = nstar, minimum, np.zeros(len(nstar), dtype=np.int64)
         else:  # one unknown per tied set, toggled at the cost of all its edges
-            group = self.strips.group
-            use_edge = group[np.asarray(use_edge, dtype=np.int64)]
+            group, offset = self.strips.group, self.strips.offset
+            use_edge = np.asarray(use_edge, dtype=np.int64)
+            fixed = face_totals(n_faces, use_face, use_edge, offset)
+            use_edge = group[use_edge]
             n_star, low = self.strips.tied(nstar, minimum)
 
             def costs(n, _nstar, _minimum):
@@ -327,15 +329,17 @@ class Discretization:
         if free is not None:
             loose[:] = False
             loose[group[[self.col[e] for e in free]]] = True
-            n[group] = self.n
+            n[group] = self.n - offset
             n[loose] = segment_counts(n_star[loose], low[loose])
         odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
+        if self.strips is not None:
+            odd ^= fixed % 2 == 1
         if odd.any():
             cost, step = costs(n, n_star, low)
             cost = cost + np.where(loose, 0.0, _FIXED_COST)
             toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
             n = n + np.where(toggles, step, 0)
-        return n[group]
+        return n[group] + offset
 
     def match_strips(self, faces):
         """Tie the counts of edge pairs across strips narrower than the size and place the
@@ -344,8 +348,7 @@ class Discretization:
 
         pairs = strip_pairs(self.model, faces)
         if pairs:
-            lengths = {e: self.model.edges[e].length for e in self.eids}
-            self.strips = Strips(pairs, self.eids, lengths)
+            self.strips = Strips(pairs, self.eids, self.model.edges)
         return pairs
 
     def place(self, n, eids, on_error=None):
@@ -382,7 +385,7 @@ class Discretization:
         from ._strips import projected_lengths
 
         partner = self.model.edges[self.strips.parent[edge.eid]]
-        if partner.nodes is None or partner.n != edge.n:
+        if partner.nodes is None:
             return None
         return projected_lengths(partner.points, edge)
 

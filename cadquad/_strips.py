@@ -37,6 +37,8 @@ OVERHANG = 1.5
 GRADED = 1.5
 #: ... and ideal segment counts within this ratio (one count must suit both)
 COUNTS = 1.25
+#: an edge running on beyond its partner's end by this times the size gets a segment there
+CORNER = 0.25
 #: a projected node closer than this fraction of the mean segment to another node or an
 #: end is rejected (the edge keeps its own placement)
 GAP = 0.4
@@ -172,21 +174,39 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
     return sorted(pairs)
 
 
-def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
-    """Arc lengths along ``edge`` (its nodes ``0 .. n``) matching the nodes ``points`` of its
-    partner (``n + 1``, in its own order), or None when the projections are not usable.
+def overhang_steps(a, b) -> int:
+    """How many segments more edge ``b`` has than ``a``: one per end where it runs on
+    beyond the other's end by :data:`CORNER` of the size or more (an L-corner's outer
+    side: the corner's square is a quad of its own)."""
+    if a.closed:
+        return 0
+    _, _, sb = _nearest(a.samples[[0, -1]], b.samples, b.s)
+    _, _, sa = _nearest(b.samples[[0, -1]], a.samples, a.s)
+    h = 0.5 * (float(a.h.mean()) + float(b.h.mean()))
+    ends_b = np.array([sb.min(), b.s[-1] - sb.max()]) >= CORNER * h
+    ends_a = np.array([sa.min(), a.s[-1] - sa.max()]) >= CORNER * h
+    return int(ends_b.sum()) - int(ends_a.sum())
 
-    Open edges: the partner's inner nodes projected onto the edge's samples,
-    in increasing order, those of the partner's overhang (beyond the edge's
-    ends) spread at :data:`GAP` of the mean segment. Closed edges: all ``n``
+
+def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
+    """Arc lengths along ``edge`` (its nodes ``0 .. edge.n``) matching the nodes ``points`` of
+    its partner (in its own order), or None when the projections are not usable.
+
+    Open edges: the partner's nodes (its vertices too) projected onto the
+    edge's samples, in increasing order, less those within :data:`GAP` of
+    the mean segment of the ends and, if still too many, those nearest the
+    ends; with too few and as many segments, the partner's inner nodes, those
+    of its overhang spread at :data:`GAP` of the mean segment. Closed edges: all ``n``
     partner nodes projected, the one nearest the edge's vertex moved onto it.
     Projections closer than :data:`GAP` of the mean segment to each other or
     to the ends are refused.
     """
-    n = len(points) - 1
+    n = edge.n
     length = float(edge.s[-1])
     _, _, s = _nearest(points, edge.samples, edge.s)
     if edge.closed:
+        if len(points) - 1 != n:
+            return None
         s = np.mod(s[:-1], length)
         order = np.argsort(s)
         k0 = int(np.argmin(np.minimum(s, length - s)))
@@ -199,17 +219,28 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
         s = np.sort(np.mod(s, length))
         s = np.concatenate([s, [length]])
     else:
-        inner = s[1:-1]
-        if len(inner) > 1 and not (np.all(np.diff(inner) >= 0) or np.all(np.diff(inner) <= 0)):
+        if not (np.all(np.diff(s) >= 0) or np.all(np.diff(s) <= 0)):
             return None
-        s = np.concatenate([[0.0], np.sort(inner), [length]])
-        # nodes of the partner beyond this edge's ends (an L-corner's overhang)
-        # project onto them: spread them at the smallest spacing allowed
         gap = GAP * length / n
-        for k in range(1, n):
-            s[k] = max(s[k], s[k - 1] + gap)
-        for k in range(n - 1, 0, -1):
-            s[k] = min(s[k], s[k + 1] - gap)
+        every = np.sort(s)
+        # the partner's nodes, its vertices too (beyond an L-corner's overhang of this
+        # edge, a vertex of the shorter side is a node of the longer), off the ends
+        inner = every[np.minimum(every, length - every) >= gap]
+        if len(inner) > n - 1:  # drop those nearest the ends
+            end = np.minimum(inner, length - inner)
+            inner = np.sort(inner[np.argsort(-end, kind="stable")[: n - 1]])
+        if len(inner) == n - 1:
+            s = np.concatenate([[0.0], inner, [length]])
+        elif len(points) - 1 == n:
+            # as many segments: the partner's inner nodes, those of its overhang
+            # (beyond this edge's ends) spread at the smallest spacing allowed
+            s = np.concatenate([[0.0], every[1:-1], [length]])
+            for k in range(1, n):
+                s[k] = max(s[k], s[k - 1] + gap)
+            for k in range(n - 1, 0, -1):
+                s[k] = min(s[k], s[k + 1] - gap)
+        else:
+            return None
     if np.diff(s).min() < GAP * length / n * (1 - 1e-9):
         return None
     return s
@@ -218,8 +249,10 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
 class Strips:
     """Tied segment counts and matched placement of paired edges (see the module docstring)."""
 
-    def __init__(self, pairs, eids, lengths):
+    def __init__(self, pairs, eids, edges):
         col = {e: k for k, e in enumerate(eids)}
+        lengths = {e: edges[e].length for e in eids}
+        self.offset = np.zeros(len(eids), dtype=np.int64)  # count - the tied set's count
         parent = list(range(len(eids)))
 
         def find(a):
@@ -237,12 +270,13 @@ class Strips:
         roots = [find(k) for k in range(len(eids))]
         _, self.group = np.unique(roots, return_inverse=True)  # edge column -> unknown
         self.n_groups = int(self.group.max()) + 1 if len(eids) else 0
-        # placement order: from the longest edge of each set, each next edge placed
-        # by the projection of the edge it was reached from
+        # placement order: from the shortest edge of each set (an L-corner's inner
+        # side, whose vertices are nodes of the outer one), each next edge placed by
+        # the projection of the edge it was reached from
         self.parent: dict[int, int] = {}
         self.order: list[int] = []
         seen = set()
-        for e in sorted(adj, key=lambda e: (-lengths[e], e)):
+        for e in sorted(adj, key=lambda e: (lengths[e], e)):
             if e in seen:
                 continue
             seen.add(e)
@@ -254,6 +288,8 @@ class Strips:
                     if b not in seen:
                         seen.add(b)
                         self.parent[b] = a
+                        step = overhang_steps(edges[a], edges[b])
+                        self.offset[col[b]] = self.offset[col[a]] + step
                         queue.append(b)
 
     def __len__(self):
@@ -277,7 +313,7 @@ class Strips:
         """Cost and direction of changing a tied set's count by one: the growth of
         ``|ln(n / n*)|`` summed over its edges (as :func:`cadquad._parity.toggle_costs`)."""
         ns = np.maximum(np.asarray(nstar, dtype=np.float64), 1e-300)
-        ne = n[self.group]
+        ne = n[self.group] + self.offset
         base = np.abs(np.log(np.maximum(ne, 1) / ns))
         up = np.abs(np.log((ne + 1) / ns)) - base
         down = np.where(
@@ -291,9 +327,11 @@ class Strips:
         return np.maximum(np.minimum(up, down), 0.0), step
 
     def tied(self, nstar, minimum):
-        """One ideal count (the geometric mean) and one minimum (the largest) per tied set."""
+        """One ideal count (the geometric mean) and one minimum (the largest) per tied set,
+        less each edge's offset."""
         size = np.bincount(self.group, minlength=self.n_groups)
-        logs = np.bincount(self.group, np.log(np.maximum(nstar, 1e-300)), self.n_groups)
-        most = np.zeros(self.n_groups, dtype=np.int64)
-        np.maximum.at(most, self.group, minimum)
+        base = np.maximum(nstar - self.offset, 0.5)
+        logs = np.bincount(self.group, np.log(base), self.n_groups)
+        most = np.ones(self.n_groups, dtype=np.int64)
+        np.maximum.at(most, self.group, minimum - self.offset)
         return np.exp(logs / size), most

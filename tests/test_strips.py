@@ -57,15 +57,16 @@ def test_frame_walls_thinner_than_h_are_matched_rectangles():
             ]
             assert len(across) == 1, (fid, e)
             other = edges[across[0]]
-            assert len(other) == len(pts), (fid, e, across[0])
-            # the inner nodes of the shorter side lie across from the longer side's
+            # the nodes of the shorter side lie across from the longer side's, which has
+            # a segment more at each L-corner (the corner's square, 0.4 h)
             short, long_ = sorted((pts, other), key=lambda p: np.linalg.norm(p[-1] - p[0]))
-            t_short = np.sort((short[1:-1] - pts[0]) @ d)
+            assert len(long_) - len(short) == 2, (fid, e, across[0])
+            t_short = np.sort((short - pts[0]) @ d)
             t_long = np.sort((long_ - pts[0]) @ d)
             gap = np.abs(t_short[:, None] - t_long[None, :]).min(axis=1)
             assert np.median(gap) < 1e-6, (fid, e, gap)
         # staggered (counted and placed each side by its own length): 0.411
-        assert cadquad.quality(mesh, face_id=fid).sj_min > 0.6
+        assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
 
 
 def test_thin_annulus_has_matched_circles():
