@@ -36,7 +36,7 @@ OVERHANG = 1.5
 #: ... with sizes along both within this ratio (a graded strip keeps its own placement)
 GRADED = 1.5
 #: ... and ideal segment counts within this ratio (one count must suit both)
-COUNTS = 1.25
+COUNTS = 1.15
 #: an edge running on beyond its partner's end by this times the size gets a segment there
 CORNER = 0.25
 #: a projected node closer than this fraction of the mean segment to another node or an
