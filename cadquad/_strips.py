@@ -11,9 +11,11 @@ floor plan). Here:
 * :class:`Strips` ties each connected set of paired edges to one segment
   count (one unknown of the global parity, :mod:`cadquad._parity`: a face
   that uses two tied edges sees their sum, even, so the T-join toggles the
-  whole set at once) and places each edge but the longest of its set at
-  the projections of the nodes of the edge it is paired with, so the quads
-  across are near rectangles.
+  whole set at once, at the summed cost of its edges), plus a segment on an
+  edge at each end where it runs on beyond its partner (an L-corner's square,
+  :func:`overhang_steps`), and places each edge but the shortest of its set
+  at the projections of the nodes of the edge it is paired with
+  (:func:`projected_lengths`), so the quads across are near rectangles.
 
 Edges are placed once for all faces, so the mesh stays conforming; only
 one-to-one pairs are matched (an edge facing a chain of edges keeps its own
@@ -25,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Strips", "strip_pairs", "projected_lengths"]
+__all__ = ["Strips", "strip_pairs", "overhang_steps", "projected_lengths"]
 
 #: a pair's edges must each lie within the size of the other along this fraction of their length
 COVER = 0.6
@@ -118,14 +120,14 @@ def _inside(model, face, poly, pa, pb) -> bool:
 def strip_pairs(model, faces) -> list[tuple[int, int]]:
     """Per face, its pairs of edges that bound a strip narrower than the size.
 
-    Two edges of a face (neither a seam of it, both open or both closed) pair
-    when each lies within the size (at its samples) of the other, nearly
-    parallel, along at least :data:`COVER` of its length and all of it but
-    :data:`OVERHANG` sizes, and the sizes along both are within
-    :data:`GRADED` of each other (a graded strip is left alone), their ideal
-    counts within :data:`COUNTS` (and two or more), and (planar faces) the face between them.
-    Each edge pairs
-    with at most one edge per face (the best covered first).
+    Two edges of a face (neither a seam of it, both open or both closed, no
+    shared vertex) pair when each lies within the size (at its samples) of
+    the other, nearly parallel, along at least :data:`COVER` of its length
+    and all of it but :data:`OVERHANG` sizes; the sizes along both within
+    :data:`GRADED` of each other (a graded strip is left alone); their ideal
+    counts within :data:`COUNTS` (and two or more); and, on a planar face,
+    the face between them. Each edge pairs with at most one edge per face
+    (the best covered first).
     """
     pairs = set()
     for face in faces:
@@ -291,9 +293,6 @@ class Strips:
                         step = overhang_steps(edges[a], edges[b])
                         self.offset[col[b]] = self.offset[col[a]] + step
                         queue.append(b)
-
-    def __len__(self):
-        return len(self.parent)
 
     def ordered(self, eids) -> list[int]:
         """``eids`` with every paired edge after the edge it is placed from."""
