@@ -114,7 +114,6 @@ from ._edgenodes import (
 )
 from ._errors import CADError, CadquadError, GeometryError, TooManyElementsError
 from ._face import FaceOptions
-from ._proximity import proximity_caps
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeFunction
 from ._surface import flat_size
@@ -186,12 +185,6 @@ def estimate_elements(model, sf: SizeFunction, errors: str = "raise") -> float:
 # --------------------------------------------------------------------------------------
 # the driver
 # --------------------------------------------------------------------------------------
-def _wire_samples(model, wire) -> tuple[np.ndarray, np.ndarray]:
-    """The arc-length samples of a wire's edges (model space) and the sizes there."""
-    edges = [model.edges[e] for e, _ in wire]
-    return np.concatenate([e.samples for e in edges]), np.concatenate([e.h for e in edges])
-
-
 def mesh_brep(
     model,
     sf: SizeFunction,
@@ -210,12 +203,11 @@ def mesh_brep(
     the face options, passed whole to every face. The other arguments are
     those of :func:`cadquad.adapters.ocp.mesh_shape`.
     """
-    fopt = options
     if max_elements is not None:
         est = estimate_elements(model, sf, errors)
         if est > max_elements:
             raise TooManyElementsError(
-                f"about {est:.3g} quads estimated on {len(model.faces)} planar face(s), "
+                f"about {est:.3g} quads estimated on {len(model.faces)} face(s), "
                 f"more than max_elements = {max_elements}; use a larger size or raise max_elements"
             )
 
@@ -262,21 +254,15 @@ def mesh_brep(
     # edges far shorter than it (issue 17) and around the vertices of sliver faces
     disc = Discretization(model, eids, curves, mins, sf, user_size(sf))
     disc.cap_short_edges()
-    # and where a planar face's loops come closer than h (cadquad._proximity)
-    caps = [
-        proximity_caps(*zip(*[_wire_samples(model, w) for w in f.wires]))
-        for f in model.faces.values()
-        if f.smap is None and len(f.wires) > 1
-    ]
-    if caps and sum(len(v) for _, v in caps):
-        disc.add_caps(np.concatenate([p for p, _ in caps]), np.concatenate([v for _, v in caps]))
+    # and where a planar face's loops come closer than h (cadquad._proximity); then
+    # strips narrower than h get their sides' counts tied, nodes matched (cadquad._strips)
+    disc.cap_gaps(model.faces.values())
+    disc.match_strips(model.faces.values())
 
     def edge_failed(eid, exc):
         for fid in faces_using(wires_of(model.faces), [eid]):
             fail(fid, exc)
 
-    # and strips narrower than h: their sides' counts tied, nodes matched (cadquad._strips)
-    disc.match_strips(model.faces.values())
     disc.place(disc.counts(), eids, on_error=edge_failed if errors == "skip" else None)
     if not model.faces:
         raise CADError(f"no face could be meshed: {failed}")
@@ -284,14 +270,14 @@ def mesh_brep(
     # repair rounds mesh with the compiled kernels (bit-identical to the numpy
     # reference, which small faces use to spare a process loading numba): a face
     # that fails is slow to fail, and it is met again every round
-    repair_opt = compiled_options(fopt)
+    repair_opt = compiled_options(options)
     in_repair = False
 
     def job(fid):
         face = model.faces[fid]
         loops_uv = [uv for *_, uv in prepared[fid]]
         fsize = disc.face_size(face, prepared[fid])
-        opt = repair_opt if in_repair else fopt
+        opt = repair_opt if in_repair else options
         if face.smap is not None:
             return (fid, loops_uv, flat_size(fsize, face.smap), None, opt)
         return (fid, loops_uv, fsize, PlaneMap(face.origin, face.x_axis, face.y_axis), opt)

@@ -23,6 +23,7 @@ import numpy as np
 from ._boundary import inverse_size_integral, place_by_size, segment_counts
 from ._errors import CADError, GeometryError
 from ._parity import fix_global_parity
+from ._proximity import proximity_caps
 from ._sizes import SizeFunction
 from ._topology import faces_using, incidence, open_wire
 
@@ -293,6 +294,23 @@ class Discretization:
             )
         if pts:
             self.add_caps(np.concatenate(pts), np.concatenate(vals))
+
+    def cap_gaps(self, faces):
+        """Cap the size where a planar face's loops come closer than it (``cadquad._proximity``)."""
+        caps = [
+            proximity_caps(*zip(*[self._wire_samples(w) for w in face.wires]))
+            for face in faces
+            if face.smap is None and len(face.wires) > 1
+        ]
+        if caps and sum(len(v) for _, v in caps):
+            self.add_caps(
+                np.concatenate([p for p, _ in caps]), np.concatenate([v for _, v in caps])
+            )
+
+    def _wire_samples(self, wire) -> tuple[np.ndarray, np.ndarray]:
+        """The arc-length samples of a wire's edges (model space) and the sizes there."""
+        edges = [self.model.edges[e] for e, _ in wire]
+        return np.concatenate([e.samples for e in edges]), np.concatenate([e.h for e in edges])
 
     # -- counts and nodes ------------------------------------------------------
     def _uses(self):

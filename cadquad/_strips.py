@@ -52,9 +52,9 @@ def _thinned(edge):
     return edge.samples[k], edge.h[k]
 
 
-def _nearest(pts, poly, s_poly=None):
-    """Distance from each point to polyline ``poly``, the unit tangent there and, with
-    ``s_poly`` (arc length at the polyline's vertices), the arc length of the foot."""
+def _feet(pts, poly):
+    """Each point's foot on polyline ``poly``: its distance, segment ``j``, the segment's
+    parameter ``t`` there, and the foot itself."""
     a, b = poly[:-1], poly[1:]
     d = b - a
     dd = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
@@ -63,9 +63,17 @@ def _nearest(pts, poly, s_poly=None):
     dist = np.linalg.norm(pts[:, None, :] - foot, axis=2)
     j = np.argmin(dist, axis=1)
     k = np.arange(len(pts))
-    tang = d[j] / np.sqrt(dd[j])[:, None]
-    s = None if s_poly is None else s_poly[j] + t[k, j] * (s_poly[j + 1] - s_poly[j])
-    return dist[k, j], tang, s
+    return dist[k, j], j, t[k, j], foot[k, j]
+
+
+def _nearest(pts, poly, s_poly=None):
+    """Distance from each point to polyline ``poly``, the unit tangent there and, with
+    ``s_poly`` (arc length at the polyline's vertices), the arc length of the foot."""
+    dist, j, t, _ = _feet(pts, poly)
+    d = poly[j + 1] - poly[j]
+    tang = d / np.sqrt(np.maximum(np.einsum("ij,ij->i", d, d), 1e-300))[:, None]
+    s = None if s_poly is None else s_poly[j] + t * (s_poly[j + 1] - s_poly[j])
+    return dist, tang, s
 
 
 def _cover(pa, ha, pb, length):
@@ -102,17 +110,7 @@ def _inside(model, face, poly, pa, pb) -> bool:
     take = pa[np.linspace(0, len(pa) - 1, min(len(pa), 9)).astype(int)[1:-1]]
     if not len(take):
         return True
-    a, b = pb[:-1], pb[1:]
-    d = b - a
-    t = np.clip(
-        np.einsum("kij,ij->ki", take[:, None] - a[None], d)
-        / np.maximum(np.einsum("ij,ij->i", d, d), 1e-300),
-        0.0,
-        1.0,
-    )
-    foot = a[None] + t[..., None] * d[None]
-    j = np.argmin(np.linalg.norm(take[:, None] - foot, axis=2), axis=1)
-    mid = 0.5 * (take + foot[np.arange(len(take)), j]) - face.origin
+    mid = 0.5 * (take + _feet(take, pb)[3]) - face.origin
     inside = shapely.contains_xy(poly, mid @ face.x_axis, mid @ face.y_axis)
     return bool(inside.mean() > 0.5)
 

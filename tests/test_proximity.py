@@ -31,12 +31,12 @@ def test_a_small_bore_beside_a_large_one_gets_the_nodes_its_gap_needs(monkeypatc
     # as_ANC101's face 49 in small: a bore of radius h beside a large bore, 0.1 h apart;
     # with the edges' nodes each from its own length the gap is bridged by slivers
     cq = pytest.importorskip("cadquery")
-    from cadquad import _brep
+    from cadquad import _edgenodes
 
     plate = cq.Workplane("XY").box(60, 60, 4).faces(">Z").workplane().hole(40)
     plate = plate.center(25.5, 0).hole(10)
     with_caps = cadquad.quality(cadquad.mesh(plate, size=5.0)).sj_min
-    monkeypatch.setattr(_brep, "proximity_caps", lambda loops, sizes: (np.zeros((0, 3)), []))
+    monkeypatch.setattr(_edgenodes, "proximity_caps", lambda loops, sizes: (np.zeros((0, 3)), []))
     without = cadquad.quality(cadquad.mesh(plate, size=5.0)).sj_min
     assert with_caps >= 0.5
     assert with_caps > without + 0.1
