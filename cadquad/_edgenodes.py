@@ -332,11 +332,8 @@ class Discretization:
                 return fix_global_parity(use_face, use_edge, n, nstar, minimum, n_faces=n_faces)
             group, costs = np.arange(len(self.eids)), toggle_costs
             n_star, low, offset = nstar, minimum, np.zeros(len(nstar), dtype=np.int64)
-        else:  # one unknown per tied set, toggled at the cost of all its edges
-            group, offset = self.strips.group, self.strips.offset
-            use_edge = np.asarray(use_edge, dtype=np.int64)
-            fixed = face_totals(n_faces, use_face, use_edge, offset)
-            use_edge = group[use_edge]
+        else:  # one unknown per tied set (or band span), toggled at the cost of its edges
+            use_face, use_edge, fixed = self.strips.uses(n_faces, use_face, use_edge)
             n_star, low = self.strips.tied(nstar, minimum)
 
             def costs(n, _nstar, _minimum):
@@ -346,8 +343,13 @@ class Discretization:
         n = segment_counts(n_star, low)
         if free is not None:
             loose[:] = False
-            loose[group[[self.col[e] for e in free]]] = True
-            n[group] = self.n - offset
+            cols = [self.col[e] for e in free]
+            if self.strips is None:
+                loose[group[cols]] = True
+                n[group] = self.n - offset
+            else:
+                loose[self.strips.unknowns_of(cols)] = True
+                n = self.strips.previous(self.n)
             n[loose] = segment_counts(n_star[loose], low[loose])
         odd = face_totals(n_faces, use_face, use_edge, n) % 2 == 1
         if self.strips is not None:
@@ -357,17 +359,21 @@ class Discretization:
             cost = cost + np.where(loose, 0.0, _FIXED_COST)
             toggles = toggle_edges(n_faces, use_face, use_edge, odd, cost)
             n = n + np.where(toggles, step, 0)
-        return n[group] + offset
+        return n[group] + offset if self.strips is None else self.strips.edge_counts(n)
 
     def match_strips(self, faces):
         """Tie the counts of edge pairs across strips narrower than the size and place the
         second of each pair at its partner's projections (:mod:`cadquad._strips`)."""
-        from ._strips import Strips, strip_pairs
+        from ._strips import Strips, strip_bands, strip_chains, strip_pairs
 
+        faces = list(faces)
         pairs = strip_pairs(self.model, faces)
-        if pairs:
-            self.strips = Strips(pairs, self.eids, self.model.edges)
-        return pairs
+        chains = strip_chains(self.model, faces, pairs)
+        taken = {e for p in pairs for e in p} | {e for a, c in chains for e in (a, *c)}
+        bands = strip_bands(self.model, faces, taken)
+        if pairs or chains or bands:
+            self.strips = Strips(pairs, self.eids, self.model.edges, chains, bands)
+        return pairs, chains, bands
 
     def place(self, n, eids, on_error=None):
         """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
@@ -398,9 +404,28 @@ class Discretization:
 
     def _matched(self, edge):
         """Arc lengths of ``edge``'s nodes across a strip from its partner's, or None."""
-        if self.strips is None or edge.eid not in self.strips.parent:
+        if self.strips is None:
             return None
-        from ._strips import projected_lengths
+        from ._strips import (
+            CHAIN_GAP,
+            chain_lengths,
+            chain_points,
+            cornered_lengths,
+            projected_lengths,
+        )
+
+        if edge.eid in self.strips.band_of:
+            return self.strips.band_lengths(edge)
+        chain = self.strips.chains.get(edge.eid)
+        if chain is not None:
+            if any(self.model.edges[b].nodes is None for b in chain):
+                return None
+            pts = chain_points(self.model.edges, chain, edge)
+            return chain_lengths(pts, edge, CHAIN_GAP[0] * float(edge.h.min()))
+        if edge.eid in self.strips.corner:
+            return cornered_lengths(edge, self.model.edges[self.strips.corner[edge.eid]])
+        if edge.eid not in self.strips.parent:
+            return None
 
         partner = self.model.edges[self.strips.parent[edge.eid]]
         if partner.nodes is None:

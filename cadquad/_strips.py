@@ -27,7 +27,14 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Strips", "strip_pairs", "overhang_steps", "projected_lengths"]
+__all__ = [
+    "Strips",
+    "strip_pairs",
+    "strip_chains",
+    "overhang_steps",
+    "projected_lengths",
+    "chain_lengths",
+]
 
 #: a pair's edges must each lie within the size of the other along this fraction of their length
 COVER = 0.6
@@ -44,6 +51,8 @@ CORNER = 0.25
 #: a projected node closer than this fraction of the mean segment to another node or an
 #: end is rejected (the edge keeps its own placement)
 GAP = 0.4
+#: a chain's gaps (the mouths of the cross walls at its T-junctions) are this wide, in sizes
+CHAIN_GAP = (0.2, 1.5)
 _MOST = 256  # samples per edge used by the detection
 
 
@@ -246,11 +255,389 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
     return s
 
 
+def _oriented(edge, along):
+    """``edge``'s samples, sizes and node order running the way of edge ``along``, and
+    the arc lengths along ``along`` of its two ends (sorted)."""
+    _, _, s = _nearest(edge.samples[[0, -1]], along.samples, along.s)
+    flip = bool(s[1] < s[0])
+    return flip, (float(min(s)), float(max(s)))
+
+
+def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
+    """Per face, its edges that face a chain of two or more edges across a strip narrower
+    than the size (walls meeting in T-junctions: one side one edge, the other split where
+    the cross walls come in), as ``(edge, chain)``, the chain in order along the edge.
+
+    Each edge of the chain lies along the long edge as a pair's edges do (within the
+    size, nearly parallel, :data:`COVER` of it and all but :data:`OVERHANG` sizes), the
+    long edge along the chain (its gaps included) likewise; the chain's edges follow one
+    another along it without overlap, each gap (a cross wall's mouth) either a shared
+    vertex or :data:`CHAIN_GAP` sizes wide; sizes within :data:`GRADED`; on a planar face,
+    the face between them. The long edge is in no pair and no other chain; the chain's
+    edges head no chain and belong to no other.
+    """
+    paired = {e for p in pairs for e in p}
+    heads: set[int] = set()
+    members: set[int] = set()
+    chains = []
+    for face in faces:
+        if face.smap is not None:
+            continue  # planar faces only (a screw's helix lies along its next turn)
+        uses = [e for w in face.wires for e, _ in w]
+        eids = sorted(e for e in set(uses) if uses.count(e) == 1)
+        edges = {e: model.edges[e] for e in eids}
+        eids = [e for e in eids if not edges[e].closed]
+        if len(eids) < 3:
+            continue
+        thin = {e: _thinned(edges[e]) for e in eids}
+        pad = {e: float(edges[e].h.max()) for e in eids}
+        low = {e: float(edges[e].h.min()) for e in eids}
+        box = {e: (thin[e][0].min(0) - pad[e], thin[e][0].max(0) + pad[e]) for e in eids}
+        poly = None
+        for a in sorted(eids, key=lambda e: (-edges[e].length, e)):
+            if a in paired or a in heads or a in members:
+                continue
+            ea = edges[a]
+            if ea.nstar < 2.0:
+                continue  # a chain's gap and an edge on either side: three segments or more
+            near = []
+            for b in eids:
+                eb = edges[b]
+                if b == a or b in heads or b in members:
+                    continue
+                if {ea.v_first, ea.v_last} & {eb.v_first, eb.v_last}:
+                    continue
+                if (box[a][0] > box[b][1]).any() or (box[b][0] > box[a][1]).any():
+                    continue
+                if max(pad[a], pad[b]) > GRADED * min(low[a], low[b]):
+                    continue
+                if _cover(*thin[b], thin[a][0], eb.length) < COVER:
+                    continue
+                # along the edge end to end (not a corner beside its end)
+                chord = eb.samples[-1] - eb.samples[0]
+                _, tang, _ = _nearest(eb.samples[[len(eb.s) // 2]], ea.samples)
+                if abs(float(tang[0] @ chord)) < PARALLEL * float(np.linalg.norm(chord)):
+                    continue
+                near.append(b)
+            if len(near) < 2:
+                continue
+            ends = {b: _oriented(edges[b], ea) for b in near}
+            near.sort(key=lambda b: sum(ends[b][1]))
+            h = float(np.mean([ea.h.mean()] + [edges[b].h.mean() for b in near]))
+            ok = True
+            for b, c in zip(near, near[1:]):
+                eb, ec = edges[b], edges[c]
+                if ends[b][1][1] > ends[c][1][0] + 1e-9 * ea.length:
+                    ok = False  # overlapping along the edge: not one chain
+                    break
+                last = eb.v_first if ends[b][0] else eb.v_last
+                first = ec.v_last if ends[c][0] else ec.v_first
+                if last == first:
+                    continue
+                gap = ends[c][1][0] - ends[b][1][1]
+                if not CHAIN_GAP[0] * h <= gap <= CHAIN_GAP[1] * h:
+                    ok = False
+                    break
+            if not ok:
+                continue
+            chain = np.concatenate([thin[b][0][:: -1 if ends[b][0] else 1] for b in near])
+            if _cover(*thin[a], chain, ea.length) < COVER:
+                continue
+            poly = _face_polygon(model, face) if poly is None else poly
+            if not all(_inside(model, face, poly, thin[b][0], thin[a][0]) for b in near):
+                continue
+            chains.append((a, tuple(near)))
+            heads.add(a)
+            members |= set(near)
+    return chains
+
+
+def chain_points(edges, chain, along) -> np.ndarray:
+    """The nodes of a chain's edges in order along edge ``along``, each vertex once."""
+    out = []
+    last = None
+    for b in chain:
+        e = edges[b]
+        flip, _ = _oriented(e, along)
+        pts, ends = (
+            (e.points[::-1], (e.v_last, e.v_first)) if flip else (e.points, (e.v_first, e.v_last))
+        )
+        out.append(pts[1:] if ends[0] == last else pts)
+        last = ends[1]
+    return np.concatenate(out)
+
+
+def chain_steps(edges, chain, along) -> int:
+    """How many segments ``along`` has more than its chain's edges together: one per gap
+    (a cross wall's mouth) and, as :func:`overhang_steps`, one per end where it runs on
+    beyond the chain (less one per end where the chain runs on beyond it)."""
+
+    class _Chain:  # the chain as one polyline, for overhang_steps
+        closed = False
+
+    parts, gaps, last = [], 0, None
+    for b in chain:
+        e = edges[b]
+        flip, _ = _oriented(e, along)
+        ends = (e.v_last, e.v_first) if flip else (e.v_first, e.v_last)
+        gaps += last is not None and ends[0] != last
+        last = ends[1]
+        parts.append((e.samples[::-1], e.h[::-1]) if flip else (e.samples, e.h))
+    c = _Chain()
+    c.samples = np.concatenate([p for p, _ in parts])
+    c.h = np.concatenate([h for _, h in parts])
+    c.s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c.samples, axis=0), axis=1))])
+    return gaps + overhang_steps(c, along)
+
+
+def chain_lengths(points: np.ndarray, edge, narrowest: float) -> np.ndarray | None:
+    """Arc lengths along ``edge`` (its nodes ``0 .. edge.n``) at the projections of its
+    chain's nodes (:func:`chain_points`), those off its ends; None when they are not
+    ``n - 1`` or come closer than :data:`GAP` of the mean segment (or, across a gap, than
+    the narrowest gap ``narrowest``) to each other or the ends."""
+    n = edge.n
+    length = float(edge.s[-1])
+    _, _, s = _nearest(points, edge.samples, edge.s)
+    if not np.all(np.diff(s) >= 0):
+        return None
+    least = min(GAP * length / n, 0.9 * narrowest)
+    inner = s[np.minimum(s, length - s) >= least]
+    if len(inner) != n - 1:
+        return None
+    s = np.concatenate([[0.0], inner, [length]])
+    if np.diff(s).min() < least:
+        return None
+    return s
+
+
+def cornered_lengths(edge, along) -> np.ndarray | None:
+    """Arc lengths of the nodes of ``edge``, the first or last of a chain along edge
+    ``along``, placed by size but with a node across from each vertex of ``along`` that it
+    runs on beyond by :data:`CORNER` of the size or more (an L-corner's square, as
+    :func:`overhang_steps` counts it); None when it runs on beyond neither."""
+    from ._boundary import place_by_size
+
+    _, _, s = _nearest(along.samples[[0, -1]], edge.samples, edge.s)
+    h = 0.5 * (float(edge.h.mean()) + float(along.h.mean()))
+    length = float(edge.s[-1])
+    lo, hi = float(s.min()), float(s.max())
+    lo = lo if lo >= CORNER * h else 0.0
+    hi = hi if length - hi >= CORNER * h else length
+    m = edge.n - (lo > 0) - (hi < length)
+    if (lo == 0.0 and hi == length) or m < 1 or max(lo, length - hi) > OVERHANG * h:
+        return None
+    if (hi - lo) / m < GAP * length / edge.n:
+        return None
+    inside = (edge.s > lo) & (edge.s < hi)
+    sub = np.concatenate([[lo], edge.s[inside], [hi]])
+    hs = np.interp(sub, edge.s, edge.h)
+    mid = place_by_size(sub, hs, m)
+    return np.concatenate([[0.0] if lo > 0 else [], mid, [length] if hi < length else []])
+
+
+#: a band's edges are straight within this fraction of their length, parallel within |cos|
+STRAIGHT = 1e-3
+BAND_PARALLEL = 0.995
+#: ... and face one another along at least this times the size
+BAND_OVERLAP = 1.0
+#: ... on lines (edges this times the size apart across the band are on one line)
+LINE = 0.1
+#: band vertices closer than this times the size along it are one break point
+MERGE = 0.15
+
+
+def _direction(edge):
+    """The unit direction of a straight open edge, or None."""
+    if edge.closed:
+        return None
+    d = edge.samples[-1] - edge.samples[0]
+    length = float(np.linalg.norm(d))
+    if length <= 0:
+        return None
+    d = d / length
+    off = edge.samples - edge.samples[0]
+    dev = off - (off @ d)[:, None] * d
+    return d if np.linalg.norm(dev, axis=1).max() <= STRAIGHT * edge.length else None
+
+
+class Band:
+    """Straight parallel edges on the two sides of a strip narrower than the size, split
+    anywhere on either side (walls meeting in T-junctions on both sides, staggered).
+
+    All their vertices, projected on the band's axis, are its break points (those
+    within :data:`MERGE` sizes merged); each span between two break points is one
+    segment count, an unknown of the global parity, which every edge over it shares:
+    an edge's count is the sum of its spans', and its nodes are the spans' nodes,
+    placed by size along the first edge over each span and projected across.
+    """
+
+    def __init__(self, eids, c, breaks, ends, spans):
+        self.eids = eids  # the band's edges
+        self.c = c  # break points along the axis
+        self.ends = ends  # edge -> (first break, last break, reversed)
+        self.spans = spans  # per span: the edges over it (the first places its nodes)
+
+    @classmethod
+    def build(cls, edges, comp, normal):
+        longest = max(comp, key=lambda e: (edges[e].length, -e))
+        o = edges[longest].samples[0]
+        d = _direction(edges[longest])
+        across = np.cross(normal, d)
+        h = min(float(edges[e].h.min()) for e in comp)
+        t = {e: (edges[e].samples[[0, -1]] - o) @ d for e in comp}
+        w = {e: float(((edges[e].samples[[0, -1]] - o) @ across).mean()) for e in comp}
+        ws = np.sort(list(w.values()))
+        cuts = 0.5 * (ws[1:] + ws[:-1])[np.diff(ws) > LINE * h]
+        lines: dict[int, list[int]] = {}
+        for e in comp:
+            lines.setdefault(int(np.searchsorted(cuts, w[e])), []).append(e)
+        for line in lines.values():
+            if np.ptp([w[e] for e in line]) > LINE * h:
+                return None  # not on lines
+            spans = sorted((t[e].min(), t[e].max()) for e in line)
+            if any(b[0] < a[1] - 1e-9 * (1 + abs(a[1])) for a, b in zip(spans, spans[1:])):
+                return None  # overlapping along one side
+        allt = np.sort(np.concatenate(list(t.values())))
+        groups = np.concatenate([[0], np.cumsum(np.diff(allt) > MERGE * h)])
+        c = np.array([allt[groups == g].mean() for g in range(groups[-1] + 1)])
+        ends = {}
+        for e in comp:
+            ka, kb = (int(np.argmin(np.abs(c - x))) for x in t[e])
+            if ka == kb:
+                return None
+            ends[e] = (min(ka, kb), max(ka, kb), ka > kb)
+        spans = [
+            [e for e in sorted(comp) if ends[e][0] <= i < ends[e][1]] for i in range(len(c) - 1)
+        ]
+        return cls(sorted(comp), c, None, ends, spans)
+
+    def _s(self, e, edge, x):
+        ka, kb, flip = self.ends[e]
+        f = (np.asarray(x) - self.c[ka]) / (self.c[kb] - self.c[ka])
+        return (1.0 - f if flip else f) * edge.length
+
+    def ideal(self, edges) -> np.ndarray:
+        """Each span's ideal count: the largest integral of ``1 / h`` over it of its edges
+        (0 for a span no edge is over)."""
+        from ._boundary import inverse_size_integral
+
+        out = np.zeros(len(self.spans))
+        for i, over in enumerate(self.spans):
+            for e in over:
+                edge = edges[e]
+                F = inverse_size_integral(edge.s, edge.h)
+                s = self._s(e, edge, self.c[[i, i + 1]])
+                out[i] = max(out[i], abs(float(np.diff(np.interp(s, edge.s, F))[0])))
+        return out
+
+    def points(self, edges, m) -> np.ndarray:
+        """Every node of the band along its axis for the span counts ``m``."""
+        from ._boundary import place_by_size
+
+        out = [self.c[:1]]
+        for i, over in enumerate(self.spans):
+            if not over or m[i] < 1:
+                out.append(self.c[i + 1 : i + 2])
+                continue
+            e = over[0]
+            edge = edges[e]
+            lo, hi = np.sort(self._s(e, edge, self.c[[i, i + 1]]))
+            inside = (edge.s > lo) & (edge.s < hi)
+            sub = np.concatenate([[lo], edge.s[inside], [hi]])
+            s = place_by_size(sub, np.interp(sub, edge.s, edge.h), int(m[i]))
+            ka, kb, flip = self.ends[e]
+            f = s / edge.length
+            x = self.c[ka] + (1.0 - f if flip else f) * (self.c[kb] - self.c[ka])
+            x = np.sort(x)
+            out.append(x[1:])
+        return np.concatenate(out)
+
+    def lengths(self, e, edge, x) -> np.ndarray:
+        """Arc lengths along edge ``e`` of the band's nodes ``x`` over it, first to last."""
+        ka, kb, _ = self.ends[e]
+        eps = 1e-9 * (1.0 + abs(self.c[kb] - self.c[ka]))
+        on = x[(x >= self.c[ka] - eps) & (x <= self.c[kb] + eps)]
+        s = np.sort(self._s(e, edge, on))
+        s[0], s[-1] = 0.0, edge.length
+        return s
+
+
+def _root(parent, a):
+    while parent[a] != a:
+        parent[a] = parent[parent[a]]
+        a = parent[a]
+    return a
+
+
+def strip_bands(model, faces, taken) -> list[Band]:
+    """Per planar face, the bands (:class:`Band`) of its straight edges outside ``taken``
+    (the pairs' and chains' edges): two edges face each other when parallel (|cos| >
+    :data:`BAND_PARALLEL`), less than the size apart, along :data:`BAND_OVERLAP` sizes
+    or more, with the face between them and sizes within :data:`GRADED`; a band is a
+    connected set of facing edges on two lines, each edge in one band only."""
+    import shapely
+
+    used = set(taken)
+    bands = []
+    for face in faces:
+        if face.smap is not None:
+            continue
+        uses = [e for w in face.wires for e, _ in w]
+        eids = sorted(e for e in set(uses) if uses.count(e) == 1 and e not in used)
+        edges = {e: model.edges[e] for e in eids}
+        dirs = {e: _direction(edges[e]) for e in eids}
+        eids = [e for e in eids if dirs[e] is not None]
+        if len(eids) < 2:
+            continue
+        normal = np.cross(face.x_axis, face.y_axis)
+        hm = {e: float(edges[e].h.mean()) for e in eids}
+        parent = {e: e for e in eids}
+        poly = None
+        for i, a in enumerate(eids):
+            ea, da = edges[a], dirs[a]
+            pa = ea.samples[0]
+            across = np.cross(normal, da)
+            for b in eids[i + 1 :]:
+                eb = edges[b]
+                if {ea.v_first, ea.v_last} & {eb.v_first, eb.v_last}:
+                    continue
+                if abs(float(da @ dirs[b])) < BAND_PARALLEL:
+                    continue
+                if max(edges[a].h.max(), eb.h.max()) > GRADED * min(ea.h.min(), eb.h.min()):
+                    continue
+                h = min(hm[a], hm[b])
+                ends = eb.samples[[0, -1]] - pa
+                w = ends @ across
+                if np.abs(w).max() >= h or np.abs(w).min() < 1e-6 * h:
+                    continue
+                tb = ends @ da
+                lo, hi = max(0.0, tb.min()), min(ea.length, tb.max())
+                if hi - lo < BAND_OVERLAP * h:
+                    continue
+                poly = _face_polygon(model, face) if poly is None else poly
+                mid = pa + 0.5 * (lo + hi) * da + 0.5 * w.mean() * across - face.origin
+                if not shapely.contains_xy(poly, mid @ face.x_axis, mid @ face.y_axis):
+                    continue
+                parent[_root(parent, a)] = _root(parent, b)
+        comps: dict[int, list[int]] = {}
+        for e in eids:
+            comps.setdefault(_root(parent, e), []).append(e)
+        for comp in comps.values():
+            if len(comp) < 3 or used & set(comp):  # two: a pair (or refused as one)
+                continue
+            band = Band.build(edges, comp, normal)
+            if band is not None:
+                bands.append(band)
+                used |= set(comp)
+    return bands
+
+
 class Strips:
     """Tied segment counts and matched placement of paired edges (see the module docstring)."""
 
-    def __init__(self, pairs, eids, edges):
+    def __init__(self, pairs, eids, edges, chains=(), bands=()):
         col = {e: k for k, e in enumerate(eids)}
+        self.col = col
         lengths = {e: edges[e].length for e in eids}
         self.offset = np.zeros(len(eids), dtype=np.int64)  # count - the tied set's count
         parent = list(range(len(eids)))
@@ -291,26 +678,123 @@ class Strips:
                         step = overhang_steps(edges[a], edges[b])
                         self.offset[col[b]] = self.offset[col[a]] + step
                         queue.append(b)
+        # an edge facing a chain: its count the chain's, summed, and its steps (its own
+        # unknown, which no face sees: each of its uses is a use of its chain's edges)
+        self.chains: dict[int, tuple[int, ...]] = {}
+        self.steps: dict[int, int] = {}
+        for a, chain in chains:
+            if a in col and a not in adj and all(b in col for b in chain):
+                self.chains[a] = tuple(chain)
+                self.steps[a] = chain_steps(edges, chain, edges[a])
+        # a chain's first and last edge, unless placed from a partner, gets a node
+        # across from the vertex of the edge it faces that it runs on beyond
+        self.corner: dict[int, int] = {
+            b: a
+            for a, chain in self.chains.items()
+            for b in {chain[0], chain[-1]}
+            if b not in self.parent
+        }
+        # every edge's count as a sum of unknowns plus a constant (rows, cols, const):
+        # its tied set's; an edge facing a chain, its chain's; a band's edge, its spans'
+        self.bands = list(bands)
+        self.band_of: dict[int, int] = {}
+        for k, band in enumerate(self.bands):
+            if all(e in col and e not in adj and e not in self.chains for e in band.eids):
+                self.band_of.update({e: k for e in band.eids})
+        self.span0 = []  # each band's first span unknown
+        n_unknowns = self.n_groups
+        for band in self.bands:
+            self.span0.append(n_unknowns)
+            n_unknowns += len(band.spans)
+        self.n_unknowns = n_unknowns
+        self._edges = edges
+        self._eids = list(eids)
+        rows, cols = [], []
+        self.const = self.offset.copy()
+        for k, e in enumerate(eids):
+            if e in self.chains:
+                for b in self.chains[e]:
+                    rows.append(k)
+                    cols.append(int(self.group[col[b]]))
+                self.const[k] = self.steps[e] + sum(
+                    int(self.offset[col[b]]) for b in self.chains[e]
+                )
+            elif e in self.band_of:
+                kb = self.band_of[e]
+                ka, kz, _ = self.bands[kb].ends[e]
+                rows.extend([k] * (kz - ka))
+                cols.extend(range(self.span0[kb] + ka, self.span0[kb] + kz))
+                self.const[k] = 0
+            else:
+                rows.append(k)
+                cols.append(int(self.group[k]))
+        order = np.argsort(rows, kind="stable")
+        self.rows = np.asarray(rows, dtype=np.int64)[order]
+        self.cols = np.asarray(cols, dtype=np.int64)[order]
+        self.starts = np.searchsorted(self.rows, np.arange(len(eids) + 1))
+        self.is_span = np.zeros(n_unknowns, dtype=bool)
+        self.is_span[self.n_groups :] = True
+        self.last = None  # the unknowns of the last counts (edge_counts)
 
     def ordered(self, eids) -> list[int]:
-        """``eids`` with every paired edge after the edge it is placed from."""
+        """``eids`` with every paired edge after the edge it is placed from, and every
+        edge facing a chain after the chain's edges."""
         rank = {e: k for k, e in enumerate(self.order)}
-        return sorted(eids, key=lambda e: (e in rank, rank.get(e, e)))
+        return sorted(eids, key=lambda e: (e in self.chains, e in rank, rank.get(e, e)))
 
     def followers(self, eids) -> set[int]:
-        """The edges placed from ``eids``, directly or through others."""
+        """The edges placed from ``eids``, directly or through others (a band's edges
+        from any of them)."""
         out, todo = set(), set(eids)
         while todo:
             nxt = {b for b, a in self.parent.items() if a in todo and b not in out}
             out |= nxt
             todo = nxt
+        seen = out | set(eids)
+        out |= {a for a, chain in self.chains.items() if seen & set(chain)}
+        for k in {self.band_of[e] for e in seen if e in self.band_of}:
+            out |= set(self.bands[k].eids)
         return out
 
+    def _counts(self, n) -> np.ndarray:
+        return self.const + np.bincount(self.rows, n[self.cols], len(self.const)).astype(np.int64)
+
+    def edge_counts(self, n) -> np.ndarray:
+        """Each edge's count from the unknowns' ``n`` (kept for the placement: a band's
+        nodes follow its spans' counts)."""
+        self.last = np.asarray(n, dtype=np.int64).copy()
+        return self._counts(self.last)
+
+    def previous(self, n_edges) -> np.ndarray:
+        """The unknowns of the counts ``n_edges`` last made."""
+        if self.last is not None:
+            return self.last.copy()
+        n = np.zeros(self.n_unknowns, dtype=np.int64)
+        n[self.group] = n_edges - self.offset
+        return n
+
+    def unknowns_of(self, cols) -> np.ndarray:
+        """The unknowns that the edges at columns ``cols`` sum."""
+        return np.unique(
+            np.concatenate([self.cols[self.starts[k] : self.starts[k + 1]] for k in cols])
+        )
+
+    def uses(self, n_faces, use_face, use_edge):
+        """The edge uses as uses of the unknowns (one per unknown its count sums) and
+        each face's fixed part of its total (the constants)."""
+        use_face = np.asarray(use_face, dtype=np.int64)
+        use_edge = np.asarray(use_edge, dtype=np.int64)
+        k = self.starts[use_edge + 1] - self.starts[use_edge]
+        first = np.repeat(self.starts[use_edge] - np.cumsum(k) + k, k)
+        at = first + np.arange(int(k.sum()))
+        fixed = np.bincount(use_face, self.const[use_edge], n_faces)
+        return np.repeat(use_face, k), self.cols[at], np.rint(fixed).astype(np.int64)
+
     def toggle_costs(self, n, nstar, minimum):
-        """Cost and direction of changing a tied set's count by one: the growth of
-        ``|ln(n / n*)|`` summed over its edges (as :func:`cadquad._parity.toggle_costs`)."""
+        """Cost and direction of changing an unknown by one: the growth of ``|ln(n / n*)|``
+        summed over the edges whose counts sum it (as :func:`cadquad._parity.toggle_costs`)."""
         ns = np.maximum(np.asarray(nstar, dtype=np.float64), 1e-300)
-        ne = n[self.group] + self.offset
+        ne = self._counts(n)
         base = np.abs(np.log(np.maximum(ne, 1) / ns))
         up = np.abs(np.log((ne + 1) / ns)) - base
         down = np.where(
@@ -318,17 +802,28 @@ class Strips:
             np.abs(np.log(np.maximum(ne - 1, 1) / ns)) - base,
             np.inf,
         )
-        up = np.bincount(self.group, up, self.n_groups)
-        down = np.bincount(self.group, down, self.n_groups)
+        up = np.bincount(self.cols, up[self.rows], self.n_unknowns)
+        down = np.bincount(self.cols, down[self.rows], self.n_unknowns)
+        down[self.is_span & (n < 2)] = np.inf  # a span keeps a segment
         step = np.where(up <= down, 1, -1).astype(np.int64)
         return np.maximum(np.minimum(up, down), 0.0), step
 
     def tied(self, nstar, minimum):
         """One ideal count (the geometric mean) and one minimum (the largest) per tied set,
-        less each edge's offset."""
+        less each edge's offset; per band span, its integral of ``1 / h`` and one."""
         size = np.bincount(self.group, minlength=self.n_groups)
         base = np.maximum(nstar - self.offset, 0.5)
         logs = np.bincount(self.group, np.log(base), self.n_groups)
         most = np.ones(self.n_groups, dtype=np.int64)
         np.maximum.at(most, self.group, minimum - self.offset)
-        return np.exp(logs / size), most
+        ideal = [np.exp(logs / size)] + [b.ideal(self._edges) for b in self.bands]
+        low = [most] + [np.ones(len(b.spans), dtype=np.int64) for b in self.bands]
+        return np.concatenate(ideal), np.concatenate(low)
+
+    def band_lengths(self, edge) -> np.ndarray | None:
+        """Arc lengths of a band edge's nodes from its spans' counts, or None."""
+        k = self.band_of[edge.eid]
+        band = self.bands[k]
+        m = self.last[self.span0[k] : self.span0[k] + len(band.spans)]
+        s = band.lengths(edge.eid, edge, band.points(self._edges, m))
+        return s if len(s) == edge.n + 1 and np.diff(s).min() > 0 else None
