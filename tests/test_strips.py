@@ -83,3 +83,45 @@ def test_thin_annulus_has_matched_circles():
         ang = [np.sort(np.arctan2(c[:-1, 1], c[:-1, 0])) for c in circles]
         assert np.abs(ang[0] - ang[1]).max() < 0.05 * 2 * np.pi / len(ang[0])
         assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
+
+
+def _across_unmatched(mesh, fid, width):
+    """Nodes of the face's edges along x with no node straight across the wall (on an edge
+    along x the wall's width away that reaches past them), as (x, y) pairs."""
+    rows = []  # (y, x_min, x_max, node xs) per edge along x
+    for pts in _edges_of(mesh, fid).values():
+        d = pts[-1] - pts[0]
+        if abs(d[1]) < 1e-9 * np.linalg.norm(d):
+            rows.append((pts[0, 1], pts[:, 0].min(), pts[:, 0].max(), pts[:, 0]))
+    out = []
+    for y, _, _, xs in rows:
+        for x in xs:
+            for y2, lo, hi, xs2 in rows:
+                across = abs(abs(y2 - y) - width) < 1e-6
+                if across and lo + 1e-6 < x < hi - 1e-6 and np.abs(xs2 - x).min() > 1e-6:
+                    out.append((round(float(x), 3), round(float(y), 3)))
+    return out
+
+
+def _walls(stub: bool):
+    # a frame of walls 0.4 h wide, a cross wall inside (T-junctions: the frame's inner side
+    # is split where it comes in, the outer side is one edge) and, with ``stub``, a stub wall
+    # outside (the outer side split too, elsewhere: staggered T-junctions)
+    shape = cq.Workplane().rect(10 + 2 * WALL, 6 + 2 * WALL).rect(10, 6).extrude(3)
+    shape = shape.union(cq.Workplane().center(1.3, 0).rect(WALL, 6.2).extrude(3))
+    if stub:
+        shape = shape.union(cq.Workplane().center(-2.0, 3 + WALL + 0.9).rect(WALL, 2).extrude(3))
+    return shape
+
+
+@pytest.mark.parametrize("stub", [False, True], ids=["chain", "staggered"])
+def test_walls_meeting_in_t_junctions_are_matched(stub):
+    mesh = cadquad.mesh(_walls(stub), size=H)
+    strips = [f for f in _strip_faces(mesh, WALL) if len(_edges_of(mesh, f)) > 8]
+    assert len(strips) == 2  # the plan's top and bottom
+    for fid in strips:
+        # every node along the long walls has one across (the cross walls' mouths too:
+        # the side facing them has nodes across from their corners)
+        assert _across_unmatched(mesh, fid, WALL) == [], fid
+        # each side placed by its own length: SJ 0.567 (one side split), 0.441 (both)
+        assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
