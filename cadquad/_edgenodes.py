@@ -369,7 +369,7 @@ class Discretization:
         faces = list(faces)
         pairs = strip_pairs(self.model, faces)
         chains = strip_chains(self.model, faces, pairs)
-        taken = {e for p in pairs for e in p} | {e for a, c in chains for e in (a, *c)}
+        taken = {e for p in pairs for e in p} | {e for a, c, _ in chains for e in (a, *c)}
         bands = strip_bands(self.model, faces, taken)
         if pairs or chains or bands:
             self.strips = Strips(pairs, self.eids, self.model.edges, chains, bands)
@@ -421,7 +421,8 @@ class Discretization:
             if any(self.model.edges[b].nodes is None for b in chain):
                 return None
             pts = chain_points(self.model.edges, chain, edge)
-            return chain_lengths(pts, edge, CHAIN_GAP[0] * float(edge.h.min()))
+            skip = self.strips.skip[edge.eid]
+            return chain_lengths(pts, edge, CHAIN_GAP[0] * float(edge.h.min()), skip)
         if edge.eid in self.strips.corner:
             return cornered_lengths(edge, self.model.edges[self.strips.corner[edge.eid]])
         if edge.eid not in self.strips.parent:

@@ -346,10 +346,30 @@ def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
             poly = _face_polygon(model, face) if poly is None else poly
             if not all(_inside(model, face, poly, thin[b][0], thin[a][0]) for b in near):
                 continue
-            chains.append((a, tuple(near)))
+            chains.append((a, tuple(near), _turns(model, face, ea, edges[near[0]])))
             heads.add(a)
             members |= set(near)
     return chains
+
+
+def _turns(model, face, edge, other) -> tuple[bool, bool]:
+    """Whether the face's boundary, at each vertex of ``edge``, turns towards the side of
+    ``other`` (an L-corner's outer side: the corner's square is beyond the other side's
+    end) rather than away (a cross wall's side that meets a thicker wall: no square)."""
+    foot = _feet(other.samples[[len(other.s) // 2]], edge.samples)[3][0]
+    side = other.samples[len(other.s) // 2] - foot
+    out = []
+    for v, p in ((edge.v_first, edge.samples[0]), (edge.v_last, edge.samples[-1])):
+        toward = False
+        for w in face.wires:
+            for e, _ in w:
+                nb = model.edges[e]
+                if e == edge.eid or v not in (nb.v_first, nb.v_last):
+                    continue
+                q = nb.samples[min(1, len(nb.s) - 1)] if nb.v_first == v else nb.samples[-2]
+                toward |= float((q - p) @ side) > 0
+        out.append(toward)
+    return out[0], out[1]
 
 
 def chain_points(edges, chain, along) -> np.ndarray:
@@ -367,10 +387,12 @@ def chain_points(edges, chain, along) -> np.ndarray:
     return np.concatenate(out)
 
 
-def chain_steps(edges, chain, along) -> int:
+def chain_steps(edges, chain, along, turns=(True, True)) -> tuple[int, tuple[bool, bool]]:
     """How many segments ``along`` has more than its chain's edges together: one per gap
     (a cross wall's mouth) and, as :func:`overhang_steps`, one per end where it runs on
-    beyond the chain (less one per end where the chain runs on beyond it)."""
+    beyond the chain and the boundary ``turns`` towards it there (an L-corner), less one
+    per end where the chain runs on beyond it; and at which of its ends it runs on beyond
+    the chain with no segment of its own (the chain's end is not a node of it there)."""
 
     class _Chain:  # the chain as one polyline, for overhang_steps
         closed = False
@@ -387,16 +409,27 @@ def chain_steps(edges, chain, along) -> int:
     c.samples = np.concatenate([p for p, _ in parts])
     c.h = np.concatenate([h for _, h in parts])
     c.s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(c.samples, axis=0), axis=1))])
-    return gaps + overhang_steps(c, along)
+    _, _, sb = _nearest(c.samples[[0, -1]], along.samples, along.s)
+    _, _, sa = _nearest(along.samples[[0, -1]], c.samples, c.s)
+    h = 0.5 * (float(c.h.mean()) + float(along.h.mean()))
+    runs_on = np.array([sb.min(), along.s[-1] - sb.max()]) >= CORNER * h
+    ends_c = np.array([sa.min(), c.s[-1] - sa.max()]) >= CORNER * h
+    square = runs_on & np.asarray(turns)
+    return gaps + int(square.sum()) - int(ends_c.sum()), (
+        bool(runs_on[0] and not square[0]),
+        bool(runs_on[1] and not square[1]),
+    )
 
 
-def chain_lengths(points: np.ndarray, edge, narrowest: float) -> np.ndarray | None:
+def chain_lengths(points: np.ndarray, edge, narrowest: float, skip=(False, False)):
     """Arc lengths along ``edge`` (its nodes ``0 .. edge.n``) at the projections of its
     chain's nodes (:func:`chain_points`), those off its ends; None when they are not
     ``n - 1`` or come closer than :data:`GAP` of the mean segment (or, across a gap, than
-    the narrowest gap ``narrowest``) to each other or the ends."""
+    the narrowest gap ``narrowest``) to each other or the ends; the chain's first and
+    last node left out where ``skip`` says (:func:`chain_steps`)."""
     n = edge.n
     length = float(edge.s[-1])
+    points = points[int(skip[0]) : len(points) - int(skip[1])]
     _, _, s = _nearest(points, edge.samples, edge.s)
     if not np.all(np.diff(s) >= 0):
         return None
@@ -682,10 +715,11 @@ class Strips:
         # unknown, which no face sees: each of its uses is a use of its chain's edges)
         self.chains: dict[int, tuple[int, ...]] = {}
         self.steps: dict[int, int] = {}
-        for a, chain in chains:
+        self.skip: dict[int, tuple[bool, bool]] = {}
+        for a, chain, turns in chains:
             if a in col and a not in adj and all(b in col for b in chain):
                 self.chains[a] = tuple(chain)
-                self.steps[a] = chain_steps(edges, chain, edges[a])
+                self.steps[a], self.skip[a] = chain_steps(edges, chain, edges[a], turns)
         # a chain's first and last edge, unless placed from a partner, gets a node
         # across from the vertex of the edge it faces that it runs on beyond
         self.corner: dict[int, int] = {
