@@ -319,7 +319,8 @@ class Discretization:
     def counts(self, free=None) -> np.ndarray:
         """Segment counts with even faces; after a repair only ``free`` edges change if they can.
 
-        Edges tied by :meth:`match_strips` are one unknown: one count for all of them.
+        Edges tied by :meth:`match_strips` are one unknown: one count for all of them; an
+        edge facing a chain, and a band's edge, count the sum of their unknowns.
         """
         from ._parity import face_totals, toggle_costs, toggle_edges
 
@@ -363,7 +364,9 @@ class Discretization:
 
     def match_strips(self, faces):
         """Tie the counts of edge pairs across strips narrower than the size and place the
-        second of each pair at its partner's projections (:mod:`cadquad._strips`)."""
+        second of each pair at its partner's projections; an edge facing a chain of edges
+        at the chain's, and bands of straight edges split on both sides at their spans'
+        nodes (:mod:`cadquad._strips`). Returns the pairs, chains and bands."""
         from ._strips import Strips, strip_bands, strip_chains, strip_pairs
 
         faces = list(faces)

@@ -17,10 +17,26 @@ floor plan). Here:
   at the projections of the nodes of the edge it is paired with
   (:func:`projected_lengths`), so the quads across are near rectangles.
 
-Edges are placed once for all faces, so the mesh stays conforming; only
-one-to-one pairs are matched (an edge facing a chain of edges keeps its own
-placement). Everything is in model space, so a curved face's pairs need no
-flattening.
+Walls that meet in T-junctions split one side or both into several edges:
+
+* :func:`strip_chains` finds, per planar face, an edge that faces a chain of
+  two or more edges (one side one edge, the other split where the cross
+  walls come in); its count is the chain's counts summed, plus a segment per
+  gap (a cross wall's mouth) and per L-corner square (:func:`chain_steps`),
+  so it is no unknown of its own, and its nodes are the projections of the
+  chain's nodes (:func:`chain_lengths`): the chain's inner vertices are nodes
+  across. A chain's end edge that runs on beyond the edge it faces gets a
+  node across from that edge's vertex (:func:`cornered_lengths`);
+* :func:`strip_bands` takes the straight edges left over (both sides split,
+  staggered, or the wall's width changing at a junction): a connected set of
+  parallel facing edges is a :class:`Band`, all of whose vertices, projected
+  on its axis, are break points; each span between two is one unknown of the
+  parity that every edge over it shares, and an edge's count is the sum of
+  its spans'.
+
+:class:`Strips` holds every edge's count as a sum of unknowns plus a
+constant. Edges are placed once for all faces, so the mesh stays conforming.
+Everything is in model space, so a curved face's pairs need no flattening.
 """
 
 from __future__ import annotations
@@ -666,7 +682,8 @@ def strip_bands(model, faces, taken) -> list[Band]:
 
 
 class Strips:
-    """Tied segment counts and matched placement of paired edges (see the module docstring)."""
+    """Tied segment counts and matched placement of paired edges, chains and bands (see the
+    module docstring): every edge's count is a sum of unknowns plus a constant."""
 
     def __init__(self, pairs, eids, edges, chains=(), bands=()):
         col = {e: k for k, e in enumerate(eids)}
@@ -858,6 +875,8 @@ class Strips:
         """Arc lengths of a band edge's nodes from its spans' counts, or None."""
         k = self.band_of[edge.eid]
         band = self.bands[k]
+        if self.last is None:
+            return None
         m = self.last[self.span0[k] : self.span0[k] + len(band.spans)]
         s = band.lengths(edge.eid, edge, band.points(self._edges, m))
         return s if len(s) == edge.n + 1 and np.diff(s).min() > 0 else None
