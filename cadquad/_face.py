@@ -17,7 +17,7 @@ import numpy as np
 
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
-from ._lookahead import steep_boundary
+from ._lookahead import STEEP, _steep, count_anneal, steep_boundary
 from ._makeup import make_up
 from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
@@ -101,6 +101,16 @@ class FaceOptions:
         (``_lookahead.boundary_trade``, beyond the paper: 5s moved onto that
         boundary), kept if it has fewer irregular nodes and its worst element
         is as good (within 0.01) as without.
+    anneal : bool
+        On a steeply graded face (as for ``boundary_trade``) of at most
+        ``ANNEAL_QUADS`` quads, the chosen mesh's edges are also swapped by
+        simulated annealing under the regularity count
+        (``_lookahead.count_anneal``, beyond the paper: ``ANNEAL_SEEDS`` runs),
+        and each result smoothed and repaired; the one with the fewest
+        irregular interior nodes is kept if it has fewer than the mesh it came
+        from, no more irregular nodes counting the boundary's, a worst element
+        no worse than ``min(bound, worst - 0.01)`` and at most 2.5 points fewer
+        of its edges within [h/√2, √2 h].
     worst_pass : bool
         After the pipeline, repair the quads whose worst corner is under
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
@@ -132,6 +142,7 @@ class FaceOptions:
     worst_pass: bool = True
     rings: bool = True
     boundary_trade: bool = True
+    anneal: bool = True
 
     def __post_init__(self):
         # asked for explicitly, a missing numba is the user's to fix (an extra to
@@ -237,7 +248,100 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
                 break
             if single and len(alt[2]) == len(out[2]) and np.array_equal(alt[2], out[2]):
                 break  # nothing traded on this split: the others are not tried for it
+    if opt.anneal and nb <= opt.retry_below and len(out[2]) <= ANNEAL_QUADS:
+        if not _flattened(size) and steep_boundary(loops, size):
+            out = _annealed(loops, nb, size, opt, compiled, out)
     return out[1:4]
+
+
+#: the regularity anneal runs on steeply graded faces of at most this many quads
+ANNEAL_QUADS = 200
+#: its runs (seeds) and swaps sampled per run
+ANNEAL_SEEDS = 8
+ANNEAL_STEPS = 60000
+#: the starting temperatures of the runs, in turn
+ANNEAL_TEMPERATURES = (0.3, 0.45)
+#: how much of the edges in range a more regular annealed mesh may lose
+_RANGE_SLACK = 0.025
+
+
+def _annealed(loops, nb, size, opt, compiled, out):
+    """``out`` or a more regular mesh from :func:`_lookahead.count_anneal` (``FaceOptions.anneal``).
+
+    The greedy make-up ends each column of a steep grading at its own 3-5
+    pair or 3 under a 6; annealing the swaps finds meshes whose rows turn
+    back to the fine edge around shared 3s (the 1 × 0.4 strip: 9 → 6
+    irregular interior nodes of 67, gmsh 10 of 81). ``out`` is a
+    ``_variants`` tuple; so is the result.
+    """
+    worst0, P0, Q0, h0, split = out
+    fixed0 = np.zeros(len(P0), dtype=bool)
+    fixed0[:nb] = True
+    ideal = ideal_valence(P0, Q0, fixed0)
+    cheap = fixed0 & (ideal == 2) & _steep(P0, Q0, h0, STEEP)
+    score0 = _regularity(P0, Q0, h0, nb)
+    bound = face_bound(loops)
+    need = min(bound, worst0 - _REAL_GAIN)
+    best, best_score = out, score0
+    seen = [Q0]
+    for seed in range(ANNEAL_SEEDS):
+        t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
+        Q = count_anneal(P0, Q0, fixed0, cheap, ANNEAL_STEPS, seed, t0=t0)
+        if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
+            continue
+        seen.append(Q)
+        if _regularity(P0, Q, h0, nb)[:2] >= best_score[:2]:
+            continue  # smoothing only ever adds defects (pillows): it cannot win
+        try:
+            P, Q, h = _smoothed(P0.copy(), Q, h0.copy(), fixed0, size, opt, compiled)
+        except MeshingError:
+            continue
+        worst = float(corner_jacobians(P, Q).min())
+        if opt.worst_pass and worst < bound:
+            P, Q, h = improve_worst(P, Q, h, nb, bound, compiled=compiled)
+            if size.constant is None:
+                h = size(P)
+            worst = float(corner_jacobians(P, Q).min())
+        if worst < need:
+            continue
+        score = _regularity(P, Q, h, nb)
+        if score[0] >= score0[0] or score[1] > score0[1] or score[3] < score0[3] - _RANGE_SLACK:
+            continue
+        if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
+            best, best_score = (worst, P, Q, h, split), score
+    return best
+
+
+def _flattened(size) -> bool:
+    """Whether ``size`` is a curved face's flat plane (``_surface.FlatSize``).
+
+    There the flat mesh's worst element is not the surface's (a cone's
+    flattening: 0.51 on the surface without the anneal, 0.16 with it), so the
+    anneal, judged flat, is not tried.
+    """
+    from ._surface import FlatSize
+
+    return isinstance(getattr(size, "size", None), FlatSize)
+
+
+def _regularity(P, quads, h, nb):
+    """(irregular interior nodes, irregular nodes with the boundary's, 0, edges in range share).
+
+    Boundary nodes are judged against ``round(θ / 90°)`` at their angle θ;
+    an edge is in range when its length over the mean ``h`` of its ends lies
+    in [1/√2, √2] (as ``quality`` counts).
+    """
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[:nb] = True
+    val = np.bincount(quads.ravel(), minlength=len(P))
+    used = val > 0
+    inner = int(np.count_nonzero((val != 4) & used & ~fixed))
+    every = int(np.count_nonzero((val != ideal_valence(P, quads, fixed)) & used))
+    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    r = np.hypot(*(P[e[:, 0]] - P[e[:, 1]]).T) / (0.5 * (h[e[:, 0]] + h[e[:, 1]]))
+    in_range = float(np.mean((r >= 2**-0.5) & (r <= 2**0.5)))
+    return inner, every, 0, in_range
 
 
 def _irregular(variant, nb) -> int:
@@ -364,6 +468,11 @@ def _pipeline(loops, nb, size, opt, compiled, lattices=None):
             compiled=compiled,
             trade=opt.boundary_trade,
         )
+    return _smoothed(P, quads, h, fixed, size, opt, compiled)
+
+
+def _smoothed(P, quads, h, fixed, size, opt, compiled):
+    """Smooth and repair a made-up mesh (the end of :func:`_pipeline`); ``P, quads, h``."""
     smooth = partial(
         smooth_points,
         size=size,

@@ -23,6 +23,7 @@ most ``max_passes`` times.
 from __future__ import annotations
 
 import collections
+import math
 
 import numpy as np
 
@@ -30,7 +31,7 @@ from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 from ._swap import ideal_valence
 
-__all__ = ["lookahead_cleanup", "boundary_trade", "steep_boundary"]
+__all__ = ["lookahead_cleanup", "boundary_trade", "steep_boundary", "count_anneal"]
 
 #: largest cost a first move may add and still be tried
 _SLACK = 0
@@ -500,3 +501,136 @@ def steep_boundary(loops, size) -> bool:
         if (flat & (grow >= STEEP)).any():
             return True
     return False
+
+
+def count_anneal(
+    P,
+    quads,
+    fixed,
+    cheap,
+    steps: int,
+    seed: int,
+    t0: float = 0.3,
+    t1: float = 0.02,
+    guard: float = _GUARD,
+):
+    """Simulated annealing of the edge swaps under the regularity count; returns quads.
+
+    The greedy passes (:func:`lookahead_cleanup`, :func:`boundary_trade`) stop
+    where every short sequence of moves costs before it gains. On a small,
+    steeply graded face that is most of the defects: the splitter ends its
+    columns one by one, each at a 3-5 pair or a 3 under a 6, and what gmsh
+    does instead (rows turning back to the fine edge as nested domes, which
+    share their valence-3 nodes) is many swaps away. So the swaps are sampled
+    at random, ``steps`` of them, each kept if it lowers the cost or with
+    probability ``exp(-Δ / T)``, ``T`` falling geometrically from ``t0`` to
+    ``t1``; the cheapest mesh met is returned (the first met of equal cost).
+    The cost is the boundary trade's: an irregular interior node 1 whatever its
+    valence, a flat boundary node in three quads where ``cheap`` 1/4, any other
+    boundary node its squared deviation from ``round(θ / 90°)``. No move may
+    leave an interior node in fewer than three quads or more than six, or put a
+    flat, reflex or cusp corner at a fixed node (judged on ``P``; the smoother
+    places the free nodes afterwards). Topology only: ``P`` is not changed,
+    and the quads keep their number. ``seed`` seeds the moves and the draws
+    (numpy's default generator), so the result is deterministic.
+    """
+    quads = np.asarray(quads, dtype=np.int64)
+    fixed = np.asarray(fixed, dtype=bool)
+    ideal = ideal_valence(P, quads, fixed).tolist()
+    fx, ch = fixed.tolist(), np.asarray(cheap, dtype=bool).tolist()
+    xy = P.tolist()
+    Q = quads.tolist()
+    val = np.bincount(quads.ravel(), minlength=len(P)).tolist()
+    cg = math.cos(guard)
+    em: dict = {}
+    for k, q in enumerate(Q):
+        for i in range(4):
+            a, b = q[i], q[(i + 1) % 4]
+            em.setdefault((a, b) if a < b else (b, a), []).append(k)
+
+    def cost(v, x):
+        if fx[v]:
+            return 0.25 if (x == 1 and ch[v]) else float(x * x)
+        return 1.0 if x else 0.0
+
+    def fixed_corners_ok(q):
+        for i in range(4):
+            if not fx[q[i]]:
+                continue
+            (xp, yp), (x0, y0), (xn, yn) = xy[q[i - 1]], xy[q[i]], xy[q[(i + 1) % 4]]
+            ax, ay, bx, by = xn - x0, yn - y0, xp - x0, yp - y0
+            cross = ax * by - ay * bx
+            dot = ax * bx + ay * by
+            norm = math.hypot(ax, ay) * math.hypot(bx, by)
+            if norm == 0 or cross <= 0 or dot > cg * norm or dot < -cg * norm:
+                return False
+        return True
+
+    cur = sum(cost(v, val[v] - ideal[v]) for v in range(len(val)) if val[v])
+    # the cost change of one quad less (down) or more (up) at each node
+    down = [cost(v, val[v] - 1 - ideal[v]) - cost(v, val[v] - ideal[v]) for v in range(len(val))]
+    up = [cost(v, val[v] + 1 - ideal[v]) - cost(v, val[v] - ideal[v]) for v in range(len(val))]
+    best, best_q = cur, [q[:] for q in Q]
+    nq = len(Q)
+    draw = np.random.default_rng(seed)
+    pick = draw.integers(0, 8 * nq, size=steps).tolist()  # quad, side and direction
+    # a step that costs Δ > 0 is taken if u < exp(-Δ / T), u uniform in [0, 1):
+    # if Δ < -T ln u, with T falling geometrically from t0 to t1
+    temps = t0 * (t1 / t0) ** (np.arange(1, steps + 1) / max(steps, 1))
+    luck = (-temps * np.log(np.maximum(draw.random(steps), 1e-300))).tolist()
+    for step in range(steps):
+        r = pick[step]
+        k, i, s = r // 8, (r % 8) // 2, 1 + r % 2
+        q = Q[k]
+        a, b = q[i], q[(i + 1) % 4]
+        ks = em[(a, b) if a < b else (b, a)]
+        if len(ks) != 2:
+            continue
+        k2 = ks[0] if ks[1] == k else ks[1]
+        r2 = Q[k2]
+        j = r2.index(b)
+        r2 = r2[j:] + r2[:j]  # b, a, e, f
+        if r2[1] != a:
+            continue
+        c1, d1, e, f = q[(i + 2) % 4], q[(i + 3) % 4], r2[2], r2[3]
+        if c1 == e or c1 == f or d1 == e or d1 == f:
+            continue  # the two quads share more than the edge
+        if (not fx[a] and val[a] <= 3) or (not fx[b] and val[b] <= 3):
+            continue
+        if val[a] <= 1 or val[b] <= 1:
+            continue
+        hexa = [b, c1, d1, a, e, f]
+        c, d = hexa[s], hexa[s + 3]
+        if (not fx[c] and val[c] >= 6) or (not fx[d] and val[d] >= 6):
+            continue
+        delta = down[a] + down[b] + up[c] + up[d]
+        if delta > 0 and delta >= luck[step]:
+            continue
+        u = hexa[s:] + hexa[:s]
+        qa, qb = [u[0], u[1], u[2], u[3]], [u[3], u[4], u[5], u[0]]
+        if not (fixed_corners_ok(qa) and fixed_corners_ok(qb)):
+            continue
+        for kk in (k, k2):
+            qq = Q[kk]
+            for ii in range(4):
+                e0, e1 = qq[ii], qq[(ii + 1) % 4]
+                lst = em[(e0, e1) if e0 < e1 else (e1, e0)]
+                lst.remove(kk)
+        Q[k], Q[k2] = qa, qb
+        for kk in (k, k2):
+            qq = Q[kk]
+            for ii in range(4):
+                e0, e1 = qq[ii], qq[(ii + 1) % 4]
+                em.setdefault((e0, e1) if e0 < e1 else (e1, e0), []).append(kk)
+        val[a] -= 1
+        val[b] -= 1
+        val[c] += 1
+        val[d] += 1
+        for v in (a, b, c, d):
+            x = val[v] - ideal[v]
+            down[v] = cost(v, x - 1) - cost(v, x)
+            up[v] = cost(v, x + 1) - cost(v, x)
+        cur += delta
+        if cur < best - 1e-9:
+            best, best_q = cur, [qq[:] for qq in Q]
+    return np.array(best_q, dtype=np.int64)

@@ -12,7 +12,7 @@ from shapely.geometry import box
 import cadquad
 import cadquad._lookahead as la
 from cadquad._geom2d import corner_jacobians
-from cadquad._lookahead import boundary_trade
+from cadquad._lookahead import boundary_trade, count_anneal
 from cadquad._quality import unique_edges
 
 #: the README's strips (benchmarks/quality.py --strips): (width, height, h0, rate)
@@ -51,9 +51,9 @@ LIMITS = {"strip_03": 0.25, "strip_04": 0.14}
 def test_boundary_trade_makes_the_graded_strips_more_regular(name, monkeypatch):
     """Measured 24.1 % (was 29.3 %) and 13.4 % (was 14.9 %), worst SJ 0.658 and 0.751."""
     geom, size = _strip(name)
-    on = cadquad.mesh(geom, size=size)
+    on = cadquad.mesh(geom, size=size, anneal=False)  # the trade alone
     monkeypatch.setattr(la, "STEEP", math.inf)  # no node steep enough: the trade is off
-    off = cadquad.mesh(geom, size=size)
+    off = cadquad.mesh(geom, size=size, anneal=False)
     q_on, q_off = cadquad.quality(on), cadquad.quality(off)
     assert q_on.irregular_fraction <= LIMITS[name] < q_off.irregular_fraction
     # and not by pushing the defects onto the boundary alone: all nodes counted
@@ -123,3 +123,68 @@ def test_quality_counts_boundary_nodes_against_their_angle(name):
 def test_quality_of_a_grid_has_no_irregular_boundary_node():
     q = cadquad.quality(cadquad.mesh(box(0, 0, 2, 1), size=0.25))
     assert q.irregular_fraction == 0.0 and q.irregular_boundary_fraction == 0.0
+
+
+#: gmsh's irregular interior share on the strips (benchmarks/quality.py --strips)
+GMSH = {"strip_03": 0.113, "strip_04": 0.123}
+
+
+def _counts(m):
+    """(irregular interior nodes, irregular nodes counting the boundary's against their angle)."""
+    q = cadquad.quality(m)
+    n_in = sum(q.valence.values())
+    n_b = len(np.unique(m.quads)) - n_in
+    inner = round(q.irregular_fraction * n_in)
+    return inner, inner + round(q.irregular_boundary_fraction * n_b)
+
+
+@pytest.mark.parametrize("name", sorted(STRIPS))
+def test_anneal_makes_the_graded_strips_more_regular(name):
+    """Measured 24.1 → 17.2 % (10 of 58) and 13.4 → 9.0 % (6 of 67); gmsh 11.3 and 12.3 %."""
+    geom, size = _strip(name)
+    on = cadquad.mesh(geom, size=size)
+    off = cadquad.mesh(geom, size=size, anneal=False)
+    q_on, q_off = cadquad.quality(on), cadquad.quality(off)
+    (in_on, all_on), (in_off, all_off) = _counts(on), _counts(off)
+    assert in_on < in_off and all_on <= all_off  # not by moving defects onto the boundary
+    assert q_on.inverted == 0 and on.quads.shape[1] == 4
+    assert q_on.sj_min >= min(0.6, q_off.sj_min - 0.01)
+    assert q_on.size_in_range >= q_off.size_in_range - 0.025
+    if name == "strip_04":  # issue 16's bar: at most as irregular as gmsh
+        assert q_on.irregular_fraction <= GMSH[name] < q_off.irregular_fraction
+    else:
+        assert q_on.irregular_fraction <= 0.21 < q_off.irregular_fraction
+
+
+def _count_cost(P, Q, fixed, cheap):
+    from cadquad._swap import ideal_valence
+
+    x = np.bincount(Q.ravel(), minlength=len(P)) - ideal_valence(P, Q, fixed)
+    used = np.bincount(Q.ravel(), minlength=len(P)) > 0
+    c = np.where(fixed, np.where((x == 1) & cheap, 0.25, x * x), x != 0)
+    return float(c[used].sum())
+
+
+def test_count_anneal_keeps_a_conforming_mesh_and_never_costs_more():
+    """Same quads count and boundary, every edge in one or two quads, interior valences 3-6."""
+    geom, size = _strip("strip_03")
+    m = cadquad.mesh(geom, size=size, anneal=False)
+    P, Q = m.points[:, :2], m.quads
+    edges, counts = unique_edges(Q)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[edges[counts == 1].ravel()] = True
+    cheap = fixed & (P[:, 1] > 0.29)  # the coarse edge
+    cost0 = _count_cost(P, Q, fixed, cheap)
+    costs = []
+    for seed in range(4):
+        Q1 = count_anneal(P, Q, fixed, cheap, 60000, seed=seed, t0=0.45)
+        assert np.array_equal(Q1, count_anneal(P, Q, fixed, cheap, 60000, seed=seed, t0=0.45))
+        assert Q1.shape == Q.shape
+        e1, c1 = unique_edges(Q1)
+        assert c1.max() == 2
+        assert {tuple(e) for e in e1[c1 == 1]} == {tuple(e) for e in edges[counts == 1]}
+        val = np.bincount(Q1.ravel(), minlength=len(P))
+        inner = ~fixed & (val > 0)
+        assert val[inner].min() >= 3 and val[inner].max() <= 6
+        costs.append(_count_cost(P, Q1, fixed, cheap))
+    assert max(costs) <= cost0 and min(costs) < cost0
