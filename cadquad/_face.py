@@ -291,7 +291,7 @@ def _annealed(loops, nb, size, opt, compiled, out):
             continue
         seen.append(Q)
         if _regularity(P0, Q, h0, nb)[:2] >= best_score[:2]:
-            continue  # smoothing only ever adds defects (pillows): it cannot win
+            continue  # the repairs after smoothing add defects (pillows), seldom remove one
         try:
             P, Q, h = _smoothed(P0.copy(), Q, h0.copy(), fixed0, size, opt, compiled)
         except MeshingError:
@@ -305,7 +305,7 @@ def _annealed(loops, nb, size, opt, compiled, out):
         if worst < need:
             continue
         score = _regularity(P, Q, h, nb)
-        if score[0] >= score0[0] or score[1] > score0[1] or score[3] < score0[3] - _RANGE_SLACK:
+        if score[0] >= score0[0] or score[1] > score0[1] or score[2] < score0[2] - _RANGE_SLACK:
             continue
         if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
             best, best_score = (worst, P, Q, h, split), score
@@ -325,7 +325,7 @@ def _flattened(size) -> bool:
 
 
 def _regularity(P, quads, h, nb):
-    """(irregular interior nodes, irregular nodes with the boundary's, 0, edges in range share).
+    """(irregular interior nodes, irregular nodes with the boundary's, share of edges in range).
 
     Boundary nodes are judged against ``round(θ / 90°)`` at their angle θ;
     an edge is in range when its length over the mean ``h`` of its ends lies
@@ -341,7 +341,7 @@ def _regularity(P, quads, h, nb):
     e = np.unique(np.sort(e, axis=1), axis=0)
     r = np.hypot(*(P[e[:, 0]] - P[e[:, 1]]).T) / (0.5 * (h[e[:, 0]] + h[e[:, 1]]))
     in_range = float(np.mean((r >= 2**-0.5) & (r <= 2**0.5)))
-    return inner, every, 0, in_range
+    return inner, every, in_range
 
 
 def _irregular(variant, nb) -> int:
