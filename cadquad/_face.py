@@ -256,11 +256,18 @@ def mesh_face_loops(loops, size, *, options: FaceOptions | None = None):
 
 #: the regularity anneal runs on steeply graded faces of at most this many quads
 ANNEAL_QUADS = 200
-#: its runs (seeds) and swaps sampled per run
+#: its runs (seeds) and swaps sampled per run, fewer on a face of fewer than
+#: ``ANNEAL_FULL`` quads (in proportion)
 ANNEAL_SEEDS = 8
 ANNEAL_STEPS = 60000
+ANNEAL_FULL = 80
 #: the starting temperatures of the runs, in turn
 ANNEAL_TEMPERATURES = (0.3, 0.45)
+#: ... and only if at least this many, and this share, of its interior nodes are
+#: irregular (the gap-capped faces of the real parts at 3-6 % gained nothing
+#: and cost 0.5-0.9 s each: 12 faces of kicad_shield_clip, 3.4 -> 13 s)
+ANNEAL_MIN_IRREGULAR = 4
+ANNEAL_MIN_SHARE = 0.1
 #: how much of the edges in range a more regular annealed mesh may lose
 _RANGE_SLACK = 0.025
 
@@ -280,13 +287,17 @@ def _annealed(loops, nb, size, opt, compiled, out):
     ideal = ideal_valence(P0, Q0, fixed0)
     cheap = fixed0 & (ideal == 2) & _steep(P0, Q0, h0, STEEP)
     score0 = _regularity(P0, Q0, h0, nb)
+    n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
+    if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
+        return out  # regular enough: the runs are not worth their time
     bound = face_bound(loops)
     need = min(bound, worst0 - _REAL_GAIN)
     best, best_score = out, score0
     seen = [Q0]
+    steps = int(ANNEAL_STEPS * min(1.0, len(Q0) / ANNEAL_FULL))
     for seed in range(ANNEAL_SEEDS):
         t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
-        Q = count_anneal(P0, Q0, fixed0, cheap, ANNEAL_STEPS, seed, t0=t0)
+        Q = count_anneal(P0, Q0, fixed0, cheap, steps, seed, t0=t0)
         if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
             continue
         seen.append(Q)
