@@ -18,7 +18,9 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
   minimum of the scaled Jacobians of its quads (a pattern search, colour by
   colour) instead of the smoother's average;
 * what is left: *angle swaps*, one edge of a bad quad at a time, each tried
-  with its two quads min-max smoothed and kept if the face's worst gains.
+  with its two quads min-max smoothed and kept if the face's worst gains;
+  then, on a face still under its bound, one more min-max smoothing with a
+  finer pattern search (``_FINE``), which keeps its best and cannot lose.
 
 Of the variants (as it is, valence-swapped, pillowed) each is min-max
 smoothed and the one with the best worst corner kept; boundary nodes never
@@ -51,6 +53,8 @@ _HALVINGS = 4
 _TRIES = 2  # moves per step length before it is halved
 #: a node moves only for at least this gain of its star's worst corner
 _GAIN = 1e-4
+#: the last polish of a face still under its bound: more halvings, a smaller gain
+_FINE = (_HALVINGS + 2, 1e-5)
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -65,8 +69,10 @@ _QUICK = ((False, (0.03,)),)
 #: ``_WORK_BASE + _WORK_PER_QUAD * quads``. Measured on the catalogue, the examples,
 #: issue 16's cases and the 13 real parts (2026-12-15): the faces the pass brings to
 #: their bound used at most 1,400 (the fine plate with a hole, 9,746 quads: 6,277); the
-#: faces it cannot mend used up to 20,000 (as_ANC101: 2.8 s on a 253-quad face)
-_WORK_BASE = 4000
+#: faces it cannot mend used up to 20,000 (as_ANC101: 2.8 s on a 253-quad face).
+#: 4,000 then; 8,000 since as_ANC101's face 49 (281 quads, 2026-12-22) was found to
+#: reach its bound with about 4,600
+_WORK_BASE = 8000
 _WORK_PER_QUAD = 0.5
 
 
@@ -149,7 +155,7 @@ _DIR = np.column_stack(
 )
 
 
-def _sweep_colour(P, col, tau, work):
+def _sweep_colour(P, col, tau, work, pattern=None):
     """Pattern search of every node of ``col`` at once (they share no quad); in place.
 
     With ``work.kern`` the compiled transcription (``_kernels_nb.minmax_sweep``)
@@ -158,11 +164,12 @@ def _sweep_colour(P, col, tau, work):
     could go the other way (on the real parts and the catalogue the meshes came
     out identical; see README).
     """
+    halvings, gain = pattern or (_HALVINGS, _GAIN)
     work.left -= len(col.nodes)
     if work.kern is not None:
         return work.kern.minmax_sweep(
             P, col.nodes, col.stars, col.pad, col.at, col.step0, tau, _DIR,
-            _HALVINGS, _TRIES, _GAIN,
+            halvings, _TRIES, gain,
         )  # fmt: skip
     X = P[col.stars]  # (c, K, 4, 2)
     cur = _soft_min(X, col.pad, tau)
@@ -170,17 +177,17 @@ def _sweep_colour(P, col, tau, work):
     moved = np.zeros(len(col.nodes), dtype=bool)
     at = col.at[:, None, :, :, None]
     pad = col.pad[:, None]
-    for _ in range(_HALVINGS):
+    for _ in range(halvings):
         for _ in range(_TRIES):
             pos = P[col.nodes][:, None, :] + step[:, None, None] * _DIR[None]  # (c, D, 2)
             trial = np.where(at, pos[:, :, None, None, :], X[:, None])  # (c, D, K, 4, 2)
             val = _soft_min(trial, pad, tau)  # (c, D)
             k = np.argmax(val, axis=1)
             best = val[np.arange(len(k)), k]
-            gain = best > cur + _GAIN
-            if not gain.any():
+            up = best > cur + gain
+            if not up.any():
                 break
-            g = np.flatnonzero(gain)
+            g = np.flatnonzero(up)
             P[col.nodes[g]] = pos[g, k[g]]
             cur[g] = best[g]
             moved[g] = True
@@ -189,7 +196,7 @@ def _sweep_colour(P, col, tau, work):
     return moved.any()
 
 
-def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
+def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None, pattern=None):
     """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
 
     Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
@@ -223,7 +230,7 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
                 for col in colours:
                     if work.spent:
                         break
-                    moved |= _sweep_colour(P, col, tau, work)
+                    moved |= _sweep_colour(P, col, tau, work, pattern)
                 worst = float(corner_jacobians(P, rq).min())
                 stalled = 0 if worst > best[0] + _GAIN else stalled + 1
                 if worst > best[0]:
@@ -312,7 +319,9 @@ def _angle_swaps(P, quads, fixed, bound, work):
     lowers the face's total shortfall under the bound without lowering its
     worst corner, is smoothed in full and returned as ``(worst, P, quads)``,
     else ``None``. Unlike ``_swap`` this counts angles, not valences, and may
-    take a quad from a boundary node or give it one.
+    take a quad from a boundary node or give it one. A candidate whose new quads
+    start folded is tried too: the smoothing may unfold them (as_ANC101's face
+    30, a 90° corner held by two quads, is mended by such a swap: 0.466 → 0.642).
     """
     q_min = corner_jacobians(P, quads).min(1)
     worst, deficit = float(q_min.min()), float(np.minimum(q_min - bound, 0.0).sum())
@@ -322,13 +331,11 @@ def _angle_swaps(P, quads, fixed, bound, work):
     for q, r, new in _swap_candidates(quads, bad):
         if work.spent:
             break
-        if corner_jacobians(P, new).min() <= 0:
-            continue
         Qs = quads.copy()
         Qs[q], Qs[r] = new
         Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
         w, d = _deficit(Ps, Qs, bound)
-        if w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
+        if w > 0 and w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
             best = (d, Ps, Qs)
     if best is None:
         return None
@@ -387,4 +394,13 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         if found is None or found[0] < worst - _GAIN:
             break
         best = (*found, hc, fc)
+    # last, a finer pattern search from the best (it keeps its best sweep, so it
+    # cannot lose): a mesh stalled by the step floor or by the gain threshold
+    if best[0] < bound and not work.spent:
+        worst, Pc, Qc, hc, fc = best
+        bad = np.flatnonzero(corner_jacobians(Pc, Qc).min(1) < bound)
+        Pf = _minmax_smooth(Pc, Qc, fc, bad, bound, work, pattern=_FINE)
+        wf = float(corner_jacobians(Pf, Qc).min())
+        if wf > worst:
+            best = (wf, Pf, Qc, hc, fc)
     return best[1], best[2], best[3]

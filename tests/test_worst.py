@@ -112,9 +112,9 @@ def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
     moves = []
     sweep = worst._sweep_colour
 
-    def counted(P, col, tau, work):
+    def counted(P, col, tau, work, pattern=None):
         moves.append(len(col.nodes))
-        return sweep(P, col, tau, work)
+        return sweep(P, col, tau, work, pattern)
 
     monkeypatch.setattr(worst, "_sweep_colour", counted)
     monkeypatch.setattr(worst, "_WORK_BASE", 200)
@@ -197,3 +197,212 @@ def test_the_pipeline_s_pass_gives_the_same_mesh_with_and_without_the_kernel(mon
     ref = cadquad.mesh(d.geometry, size=d.size, compiled=False)
     assert np.array_equal(fast.quads, ref.quads)
     assert np.array_equal(fast.points, ref.points)
+
+
+# Faces of real parts under their bound before the pass, as the pass received them
+# (benchmarks/worst.py --real; coordinates rounded to 0.001): boundary nodes first.
+# as_ANC101 face 30: an inverted U, 14 boundary nodes, two interior nodes; its top right
+# 90° corner held by two quads (SJ 0.466)
+_U_P = np.array(
+    [
+        [-9.483, 0.0],
+        [-0.0, 0.0],
+        [-0.0, 10.0],
+        [-7.839, 10.0],
+        [-15.679, 10.0],
+        [-23.518, 10.0],
+        [-31.357, 10.0],
+        [-39.197, 10.0],
+        [-39.197, 4.326],
+        [-39.197, 0.0],
+        [-28.297, 0.0],
+        [-28.297, 5.0],
+        [-18.89, 5.0],
+        [-9.483, 5.0],
+        [-10.685, 7.315],
+        [-15.38, 7.428],
+    ]
+)
+_U_Q = np.array(
+    [
+        [15, 12, 13, 14],
+        [14, 3, 4, 15],
+        [12, 15, 4, 5],
+        [5, 6, 11, 12],
+        [2, 3, 14, 13],
+        [13, 0, 1, 2],
+        [11, 6, 7, 8],
+        [8, 9, 10, 11],
+    ]
+)
+# occt_bm2_lever face 41: a 12-gon (a circle of 12 chords), 7 quads and two interior nodes
+_DISK_P = np.array(
+    [
+        [231.0, 235.055],
+        [229.499, 240.548],
+        [225.452, 244.554],
+        [219.945, 246.0],
+        [214.452, 244.499],
+        [210.446, 240.452],
+        [209.0, 234.945],
+        [210.501, 229.452],
+        [214.548, 225.446],
+        [220.055, 224.0],
+        [225.548, 225.501],
+        [229.554, 229.548],
+        [219.222, 237.551],
+        [217.338, 231.38],
+    ]
+)
+_DISK_Q = np.array(
+    [
+        [11, 0, 1, 2],
+        [12, 13, 10, 11],
+        [2, 3, 12, 11],
+        [6, 7, 8, 13],
+        [13, 12, 5, 6],
+        [8, 9, 10, 13],
+        [12, 3, 4, 5],
+    ]
+)
+# as_nist_ctc_01 face 134: engraved letters "ST", strokes one or two quads wide (SJ 0.277)
+_LETTERS_P = np.array(
+    [
+        [-82.328, -13.75],
+        [-82.328, -17.852],
+        [-82.328, -21.956],
+        [-82.328, -26.054],
+        [-82.328, -29.956],
+        [-81.675, -32.749],
+        [-79.613, -35.134],
+        [-76.035, -36.25],
+        [-69.463, -36.25],
+        [-61.541, -36.25],
+        [-53.234, -36.25],
+        [-47.496, -28.771],
+        [-53.234, -22.716],
+        [-59.459, -22.716],
+        [-67.674, -22.716],
+        [-67.502, -18.492],
+        [-59.031, -18.492],
+        [-52.081, -18.492],
+        [-43.967, -18.492],
+        [-43.967, -27.591],
+        [-43.967, -36.25],
+        [-39.313, -36.25],
+        [-39.313, -28.332],
+        [-39.313, -18.492],
+        [-29.699, -18.492],
+        [-29.699, -13.75],
+        [-39.203, -13.75],
+        [-48.82, -13.75],
+        [-58.372, -13.75],
+        [-68.104, -13.75],
+        [-74.331, -17.788],
+        [-73.958, -24.069],
+        [-67.588, -27.371],
+        [-54.01, -27.371],
+        [-53.924, -31.595],
+        [-62.744, -31.595],
+        [-70.523, -31.595],
+        [-75.991, -31.595],
+        [-77.63, -29.956],
+        [-77.63, -25.214],
+        [-77.63, -19.875],
+        [-77.63, -13.75],
+        [-58.94, -16.014],
+        [-61.843, -34.324],
+        [-65.201, -25.212],
+        [-59.123, -25.092],
+        [-56.861, -33.464],
+        [-53.658, -35.228],
+        [-49.232, -29.455],
+        [-51.432, -27.027],
+        [-52.49, -28.459],
+        [-52.055, -31.361],
+        [-54.04, -33.986],
+        [-65.319, -16.032],
+        [-69.217, -33.965],
+        [-74.204, -33.912],
+        [-52.93, -16.072],
+        [-81.418, -25.822],
+        [-80.85, -26.996],
+        [-79.201, -25.436],
+        [-80.992, -24.244],
+    ]
+)
+_LETTERS_Q = np.array(
+    [
+        [13, 14, 44, 45],
+        [33, 12, 13, 45],
+        [44, 32, 33, 45],
+        [51, 52, 47, 48],
+        [48, 49, 50, 51],
+        [47, 52, 46, 43],
+        [34, 46, 52, 51],
+        [33, 34, 51, 50],
+        [12, 33, 50, 49],
+        [11, 12, 49, 48],
+        [10, 11, 48, 47],
+        [46, 34, 35, 43],
+        [43, 9, 10, 47],
+        [30, 31, 14, 15],
+        [15, 53, 29, 30],
+        [31, 32, 44, 14],
+        [53, 15, 16, 42],
+        [42, 28, 29, 53],
+        [55, 7, 8, 54],
+        [54, 36, 37, 55],
+        [6, 7, 55, 37],
+        [37, 38, 5, 6],
+        [54, 8, 9, 43],
+        [43, 35, 36, 54],
+        [4, 5, 38, 39],
+        [39, 40, 1, 2],
+        [40, 41, 0, 1],
+        [18, 19, 22, 23],
+        [23, 24, 25, 26],
+        [27, 56, 17, 18],
+        [56, 27, 28, 42],
+        [42, 16, 17, 56],
+        [19, 20, 21, 22],
+        [26, 27, 18, 23],
+        [3, 4, 58, 57],
+        [4, 39, 59, 58],
+        [39, 2, 60, 59],
+        [2, 3, 57, 60],
+        [57, 58, 59, 60],
+    ]
+)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize(
+    "face, nb", [((_U_P, _U_Q), 14), ((_DISK_P, _DISK_Q), 12)], ids=["u_shape", "disk"]
+)
+def test_an_angle_swap_through_a_folded_pair_reaches_the_bound(face, nb, compiled):
+    """The swap that mends these faces folds its two quads until min-max smoothing unfolds them.
+
+    (Candidates whose new quads start inverted were skipped: both faces stayed at
+    0.466 and 0.538.)
+    """
+    P, Q = face
+    assert corner_jacobians(P, Q).min() < 0.6
+    P2, Q2, _ = improve_worst(P, Q, np.ones(len(P)), nb, 0.6, compiled=compiled)
+    assert corner_jacobians(P2, Q2).min() >= 0.6
+    assert np.array_equal(P2[:nb], P[:nb])
+    assert (np.bincount(Q2.ravel(), minlength=len(P2)) > 0).all()  # no node left out
+
+
+def test_the_last_finer_pattern_search_lifts_a_stalled_face(monkeypatch):
+    """The letters stall at 0.547 with the pass's step floor and gain; a finer search goes on."""
+    import cadquad._worst as worst
+
+    P, Q, nb = _LETTERS_P, _LETTERS_Q, 42
+    fine = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    monkeypatch.setattr(worst, "_FINE", (worst._HALVINGS, worst._GAIN))  # no finer search
+    plain = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    assert np.array_equal(fine[1], plain[1])  # the same quads, the nodes moved on
+    assert np.array_equal(fine[0][:nb], P[:nb])
+    sj_fine, sj_plain = (corner_jacobians(m[0], m[1]).min() for m in (fine, plain))
+    assert sj_plain + 0.01 < sj_fine < 0.6
