@@ -55,6 +55,7 @@ _TRIES = 2  # moves per step length before it is halved
 _GAIN = 1e-4
 #: the last polish of a face still under its bound: more halvings, a smaller gain
 _FINE = (_HALVINGS + 2, 1e-5)
+_FINE_SCHEDULES = None
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -69,10 +70,8 @@ _QUICK = ((False, (0.03,)),)
 #: ``_WORK_BASE + _WORK_PER_QUAD * quads``. Measured on the catalogue, the examples,
 #: issue 16's cases and the 13 real parts (2026-12-15): the faces the pass brings to
 #: their bound used at most 1,400 (the fine plate with a hole, 9,746 quads: 6,277); the
-#: faces it cannot mend used up to 20,000 (as_ANC101: 2.8 s on a 253-quad face).
-#: 4,000 then; 8,000 since as_ANC101's face 49 (281 quads, 2026-12-22) was found to
-#: reach its bound with about 4,600
-_WORK_BASE = 8000
+#: faces it cannot mend used up to 20,000 (as_ANC101: 2.8 s on a 253-quad face)
+_WORK_BASE = 4000
 _WORK_PER_QUAD = 0.5
 
 
@@ -319,24 +318,31 @@ def _angle_swaps(P, quads, fixed, bound, work):
     lowers the face's total shortfall under the bound without lowering its
     worst corner, is smoothed in full and returned as ``(worst, P, quads)``,
     else ``None``. Unlike ``_swap`` this counts angles, not valences, and may
-    take a quad from a boundary node or give it one. A candidate whose new quads
-    start folded is tried too: the smoothing may unfold them (as_ANC101's face
-    30, a 90° corner held by two quads, is mended by such a swap: 0.466 → 0.642).
+    take a quad from a boundary node or give it one. Candidates whose new quads
+    start folded are tried too, when none of the others gains: the smoothing may
+    unfold them (as_ANC101's face 30, a 90° corner held by two quads, is mended
+    by such a swap: 0.466 → 0.642).
     """
     q_min = corner_jacobians(P, quads).min(1)
     worst, deficit = float(q_min.min()), float(np.minimum(q_min - bound, 0.0).sum())
     bad = np.argsort(q_min)[:_SWAP_QUADS]
     bad = bad[q_min[bad] < bound]
+    cands = _swap_candidates(quads, bad)
+    folded = [corner_jacobians(P, new).min() <= 0 for _, _, new in cands]
     best = None
-    for q, r, new in _swap_candidates(quads, bad):
-        if work.spent:
+    for fold in (False, True):  # the candidates that start folded only if no other gains
+        for (q, r, new), f in zip(cands, folded):
+            if f != fold or work.spent:
+                continue
+            Qs = quads.copy()
+            Qs[q], Qs[r] = new
+            Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
+            w, d = _deficit(Ps, Qs, bound)
+            if w > 0 and w >= worst - _GAIN and d > deficit + _GAIN:
+                if best is None or d > best[0]:
+                    best = (d, Ps, Qs)
+        if best is not None:
             break
-        Qs = quads.copy()
-        Qs[q], Qs[r] = new
-        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
-        w, d = _deficit(Ps, Qs, bound)
-        if w > 0 and w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
-            best = (d, Ps, Qs)
     if best is None:
         return None
     _, Ps, Qs = best
@@ -399,7 +405,7 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     if best[0] < bound and not work.spent:
         worst, Pc, Qc, hc, fc = best
         bad = np.flatnonzero(corner_jacobians(Pc, Qc).min(1) < bound)
-        Pf = _minmax_smooth(Pc, Qc, fc, bad, bound, work, pattern=_FINE)
+        Pf = _minmax_smooth(Pc, Qc, fc, bad, bound, work, _FINE_SCHEDULES, _FINE)
         wf = float(corner_jacobians(Pf, Qc).min())
         if wf > worst:
             best = (wf, Pf, Qc, hc, fc)

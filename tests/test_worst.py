@@ -265,115 +265,6 @@ _DISK_Q = np.array(
         [12, 3, 4, 5],
     ]
 )
-# as_nist_ctc_01 face 134: engraved letters "ST", strokes one or two quads wide (SJ 0.277)
-_LETTERS_P = np.array(
-    [
-        [-82.328, -13.75],
-        [-82.328, -17.852],
-        [-82.328, -21.956],
-        [-82.328, -26.054],
-        [-82.328, -29.956],
-        [-81.675, -32.749],
-        [-79.613, -35.134],
-        [-76.035, -36.25],
-        [-69.463, -36.25],
-        [-61.541, -36.25],
-        [-53.234, -36.25],
-        [-47.496, -28.771],
-        [-53.234, -22.716],
-        [-59.459, -22.716],
-        [-67.674, -22.716],
-        [-67.502, -18.492],
-        [-59.031, -18.492],
-        [-52.081, -18.492],
-        [-43.967, -18.492],
-        [-43.967, -27.591],
-        [-43.967, -36.25],
-        [-39.313, -36.25],
-        [-39.313, -28.332],
-        [-39.313, -18.492],
-        [-29.699, -18.492],
-        [-29.699, -13.75],
-        [-39.203, -13.75],
-        [-48.82, -13.75],
-        [-58.372, -13.75],
-        [-68.104, -13.75],
-        [-74.331, -17.788],
-        [-73.958, -24.069],
-        [-67.588, -27.371],
-        [-54.01, -27.371],
-        [-53.924, -31.595],
-        [-62.744, -31.595],
-        [-70.523, -31.595],
-        [-75.991, -31.595],
-        [-77.63, -29.956],
-        [-77.63, -25.214],
-        [-77.63, -19.875],
-        [-77.63, -13.75],
-        [-58.94, -16.014],
-        [-61.843, -34.324],
-        [-65.201, -25.212],
-        [-59.123, -25.092],
-        [-56.861, -33.464],
-        [-53.658, -35.228],
-        [-49.232, -29.455],
-        [-51.432, -27.027],
-        [-52.49, -28.459],
-        [-52.055, -31.361],
-        [-54.04, -33.986],
-        [-65.319, -16.032],
-        [-69.217, -33.965],
-        [-74.204, -33.912],
-        [-52.93, -16.072],
-        [-81.418, -25.822],
-        [-80.85, -26.996],
-        [-79.201, -25.436],
-        [-80.992, -24.244],
-    ]
-)
-_LETTERS_Q = np.array(
-    [
-        [13, 14, 44, 45],
-        [33, 12, 13, 45],
-        [44, 32, 33, 45],
-        [51, 52, 47, 48],
-        [48, 49, 50, 51],
-        [47, 52, 46, 43],
-        [34, 46, 52, 51],
-        [33, 34, 51, 50],
-        [12, 33, 50, 49],
-        [11, 12, 49, 48],
-        [10, 11, 48, 47],
-        [46, 34, 35, 43],
-        [43, 9, 10, 47],
-        [30, 31, 14, 15],
-        [15, 53, 29, 30],
-        [31, 32, 44, 14],
-        [53, 15, 16, 42],
-        [42, 28, 29, 53],
-        [55, 7, 8, 54],
-        [54, 36, 37, 55],
-        [6, 7, 55, 37],
-        [37, 38, 5, 6],
-        [54, 8, 9, 43],
-        [43, 35, 36, 54],
-        [4, 5, 38, 39],
-        [39, 40, 1, 2],
-        [40, 41, 0, 1],
-        [18, 19, 22, 23],
-        [23, 24, 25, 26],
-        [27, 56, 17, 18],
-        [56, 27, 28, 42],
-        [42, 16, 17, 56],
-        [19, 20, 21, 22],
-        [26, 27, 18, 23],
-        [3, 4, 58, 57],
-        [4, 39, 59, 58],
-        [39, 2, 60, 59],
-        [2, 3, 57, 60],
-        [57, 58, 59, 60],
-    ]
-)
 
 
 @pytest.mark.parametrize("compiled", [False, True])
@@ -394,15 +285,17 @@ def test_an_angle_swap_through_a_folded_pair_reaches_the_bound(face, nb, compile
     assert (np.bincount(Q2.ravel(), minlength=len(P2)) > 0).all()  # no node left out
 
 
-def test_the_last_finer_pattern_search_lifts_a_stalled_face(monkeypatch):
-    """The letters stall at 0.547 with the pass's step floor and gain; a finer search goes on."""
+def test_the_last_finer_pattern_search_takes_a_stalled_face_over_its_bound(monkeypatch):
+    """The pattern search's step floor and gain stop short of a bound; a finer one does not."""
     import cadquad._worst as worst
 
-    P, Q, nb = _LETTERS_P, _LETTERS_Q, 42
-    fine = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    P, Q, nb = _grid()
+    P = P.copy()
+    k = nb + int(np.argmin(np.linalg.norm(P[nb:] - [0.25, 0.25], axis=1)))
+    P[k] = [0.08, 0.1]  # the squeezed grid above, held to a bound near its optimum
+    fine = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
     monkeypatch.setattr(worst, "_FINE", (worst._HALVINGS, worst._GAIN))  # no finer search
-    plain = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
-    assert np.array_equal(fine[1], plain[1])  # the same quads, the nodes moved on
+    plain = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
+    assert np.array_equal(fine[1], Q) and np.array_equal(plain[1], Q)
     assert np.array_equal(fine[0][:nb], P[:nb])
-    sj_fine, sj_plain = (corner_jacobians(m[0], m[1]).min() for m in (fine, plain))
-    assert sj_plain + 0.01 < sj_fine < 0.6
+    assert corner_jacobians(plain[0], Q).min() < 0.999 <= corner_jacobians(fine[0], Q).min()
