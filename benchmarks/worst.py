@@ -13,8 +13,11 @@ domain's wall time and the part of it spent in the worst-element pass.
     python benchmarks/worst.py --real          # also the real parts (slow)
     python benchmarks/worst.py --png docs/     # a picture of each domain's worst spot
     python benchmarks/worst.py gear strip_03   # some cases only
+    python benchmarks/worst.py --real --faces  # and every face under its bound, one a row
 
-Nothing here asserts: the numbers are printed for people to read.
+A B-rep face meshed more than once (a repair round re-meshes the faces whose
+edges changed) counts once, as its last mesh. Nothing here asserts: the
+numbers are printed for people to read.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from _common import bbox_diagonal
 
 import cadquad
 import cadquad._api as _api
+import cadquad._brep as _brep
 import cadquad._face as _face
 from cadquad._geom2d import corner_jacobians
 from cadquad._worst import face_bound
@@ -43,16 +47,34 @@ from cadquad._worst import face_bound
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "real-step"
 
-_faces: list = []
+_faces: dict = {}  # B-rep face id (or a running number) -> its last recording
+_current = {"fid": None, "depth": 0}
 
 
 def _recording(fn):
     def wrapped(loops, size, *, options=None):
-        P, Q, h = fn(loops, size, options=options)
-        sj = corner_jacobians(P, Q)
-        q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
-        _faces.append((face_bound(loops), float(sj.min()), P, Q, P[Q[q, c]], sj.min(1)))
+        _current["depth"] += 1  # the rings mesh the rest of a face through here too
+        try:
+            P, Q, h = fn(loops, size, options=options)
+        finally:
+            _current["depth"] -= 1
+        if _current["depth"] == 0:
+            sj = corner_jacobians(P, Q)
+            q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
+            key = _current["fid"] if _current["fid"] is not None else ("face", len(_faces))
+            _faces[key] = (face_bound(loops), float(sj.min()), P, Q, P[Q[q, c]], sj.min(1))
         return P, Q, h
+
+    return wrapped
+
+
+def _face_job(fn):
+    def wrapped(job):
+        _current["fid"] = job[0]
+        try:
+            return fn(job)
+        finally:
+            _current["fid"] = None
 
     return wrapped
 
@@ -64,6 +86,7 @@ def _install():
     rec = _recording(_face.mesh_face_loops)
     _face.mesh_face_loops = rec
     _api.mesh_face_loops = rec
+    _brep.mesh_face_job = _face_job(_brep.mesh_face_job)
     improve = _face.improve_worst
 
     def timed(*args, **kw):
@@ -204,6 +227,7 @@ def main(argv=None) -> int:
     ap.add_argument("--real", action="store_true", help="also the STEP parts of ../shared")
     ap.add_argument("--no-examples", action="store_true")
     ap.add_argument("--png", type=Path, help="a picture of each domain's worst spot here")
+    ap.add_argument("--faces", action="store_true", help="then every face under its bound")
     args = ap.parse_args(argv)
     _install()
     jobs = []
@@ -226,8 +250,9 @@ def main(argv=None) -> int:
         args.png.mkdir(parents=True, exist_ok=True)
     print("| domain | faces | under bound | worst SJ | its bound | at | total s | pass s |")
     print("|---|---:|---:|---:|---:|---|---:|---:|")
+    under_rows = []
     for name, job in jobs:
-        del _faces[:]
+        _faces.clear()
         _pass_time[0] = 0.0
         t0 = time.perf_counter()
         try:
@@ -238,10 +263,18 @@ def main(argv=None) -> int:
         wall = time.perf_counter() - t0
         if not _faces:
             continue
-        gap = [f[1] - f[0] for f in _faces]
-        k = int(np.argmin(gap))
-        b, sj, P, Q, at, sjq = _faces[k]
+        keys = list(_faces)
+        gap = [_faces[k][1] - _faces[k][0] for k in keys]
+        b, sj, P, Q, at, sjq = _faces[keys[int(np.argmin(gap))]]
         under = sum(g < -1e-9 for g in gap)
+        for k, g in zip(keys, gap):
+            if g < -1e-9:
+                fb, fsj, _, fQ, fat, _ = _faces[k]
+                fid = k if isinstance(k, int) else "-"
+                under_rows.append(
+                    f"| {name} | {fid} | {fb:.3f} | {fsj:.4f} | {len(fQ)} "
+                    f"| ({fat[0]:.4g}, {fat[1]:.4g}) |"
+                )
         print(
             f"| {name} | {len(_faces)} | {under} | {sj:.3f} | {b:.3f} "
             f"| ({at[0]:.4g}, {at[1]:.4g}) | {wall:.2f} | {_pass_time[0]:.2f} |",
@@ -249,6 +282,11 @@ def main(argv=None) -> int:
         )
         if args.png:
             _picture(args.png / f"worst_{name}.png", name, P, Q, at, sjq, b)
+    if args.faces and under_rows:
+        print()
+        print("| domain | face | bound | worst SJ | quads | at |")
+        print("|---|---:|---:|---:|---:|---|")
+        print("\n".join(under_rows))
     return 0
 
 
