@@ -13,6 +13,9 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
 * **an obtuse corner at a boundary node** (a coarse arc, a short segment
   against ``h`` beside a corner): no node motion can split it; the quad is
   pillowed (``_repair``), which gives the node a second quad;
+* **a sharp corner held by two quads** (a pillowed sliver, a 57.5° corner
+  split in two): the two quads become three around a new node, the corner's
+  one quad and two beside it (``_split_doublets``);
 * **a squeezed shape** (a 3-5 pair against a wall, a size jump): *min-max
   smoothing*, every free node near the bad quads moved to maximise a soft
   minimum of the scaled Jacobians of its quads (a pattern search, colour by
@@ -22,10 +25,10 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
   then, on a face still under its bound, one more min-max smoothing with a
   finer pattern search (``_FINE``), which keeps its best and cannot lose.
 
-Of the variants (as it is, valence-swapped, pillowed) each is min-max
-smoothed and the one with the best worst corner kept; boundary nodes never
-move (faces that share a CAD edge share its nodes). The work of a face is
-capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
+Of the variants (as it is, valence-swapped, pillowed, doublets split) each
+is min-max smoothed and the one with the best worst corner kept; boundary
+nodes never move (faces that share a CAD edge share its nodes). The work
+of a face is capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
 face the pass cannot mend (a topological cause no swap or pillow reaches)
 keeps the best mesh found when the cap is spent. The pattern search runs in
 a numba kernel when the pipeline's kernels are in use (``compiled``), else in
@@ -56,6 +59,8 @@ _GAIN = 1e-4
 #: the last polish of a face still under its bound: more halvings, a smaller gain
 _FINE = (_HALVINGS + 2, 1e-5)
 _FINE_SCHEDULES = None
+#: Jacobi sweeps of the relaxation before a doublet split's smoothing
+_RELAX = 50
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -252,6 +257,100 @@ def _flat_fixed_corners(P, quads, fixed, sj, bound):
     return np.flatnonzero((fixed[quads] & obtuse & (sj < bound)).any(1))
 
 
+def _sharp_doublets(P, quads, fixed, bound):
+    """Fixed nodes in two quads whose halves of the node's angle are under ``bound``.
+
+    Such a node (a sharp corner that a pillow or a pipeline repair split) is
+    better in one quad, if the whole angle is not blunter than 120° (``sin θ``
+    then beats ``sin θ/2``). Returns ``(node, quad, quad)`` triples.
+    """
+    v = quads.ravel()
+    cnt = np.bincount(v, minlength=len(P))
+    out = []
+    for b in np.flatnonzero(fixed & (cnt == 2)):
+        q = np.flatnonzero((quads == b).any(1))
+        theta = 0.0
+        for k in q:
+            c = int(np.flatnonzero(quads[k] == b)[0])
+            e1 = P[quads[k, (c + 1) % 4]] - P[b]
+            e2 = P[quads[k, (c + 3) % 4]] - P[b]
+            theta += np.arctan2(e1[0] * e2[1] - e1[1] * e2[0], e1 @ e2) % (2 * np.pi)
+        if np.sin(theta / 2) < bound and theta < np.radians(120):
+            out.append((int(b), int(q[0]), int(q[1])))
+    return out
+
+
+def _split_doublets(P, quads, h, fixed, which):
+    """Give each node of ``which`` (``_sharp_doublets``) one quad: two quads become three.
+
+    The two quads at the node ``B`` share its interior edge ``B-b`` and form
+    the hexagon ``B z t b u w``; it is re-split into ``[w B z y]`` (the node's
+    one quad), ``[y z t b]`` and ``[y b u w]`` around a new free node ``y``
+    (placed at the mean of ``w``, ``z``, ``b``). The quads can start folded,
+    which the min-max smoothing does not always undo (a pillowed sliver
+    triangle of b3d_M6_screw stayed at -0.01), so the free nodes within two
+    rings of the changed quads are first relaxed to the mean of their edge
+    neighbours (``_relaxed``). Doublets that share a quad are split once.
+    """
+    P, quads, h, fixed = P.copy(), quads.copy(), h.copy(), fixed.copy()
+    used, new_pts, new_h, extra = set(), [], [], []
+    for B, q1, q2 in which:
+        if q1 in used or q2 in used:
+            continue
+        r1 = np.roll(quads[q1], -int(np.flatnonzero(quads[q1] == B)[0]))
+        r2 = np.roll(quads[q2], -int(np.flatnonzero(quads[q2] == B)[0]))
+        if r1[1] == r2[3]:  # r1 = [B z t b] ends in the shared node, r2 = [B b u w]
+            r1, r2 = r2, r1
+        if r1[3] != r2[1]:
+            continue  # not two quads sharing an edge at B
+        z, t, b = r1[1], r1[2], r1[3]
+        u, w = r2[2], r2[3]
+        if len({int(B), int(z), int(t), int(b), int(u), int(w)}) < 6:
+            continue
+        y = len(P) + len(new_pts)
+        new_pts.append((P[w] + P[z] + P[b]) / 3)
+        new_h.append(h[b])
+        quads[q1] = [w, B, z, y]
+        quads[q2] = [y, z, t, b]
+        extra.append([y, b, u, w])
+        used |= {q1, q2}
+    if not extra:
+        return None
+    P = np.vstack([P, np.array(new_pts)])
+    h = np.concatenate([h, new_h])
+    fixed = np.concatenate([fixed, np.zeros(len(new_pts), dtype=bool)])
+    quads = np.vstack([quads, np.array(extra, dtype=quads.dtype)])
+    changed = np.concatenate(
+        [np.array(sorted(used)), len(quads) - len(extra) + np.arange(len(extra))]
+    )
+    return _relaxed(P, quads, fixed, changed), quads, h, fixed
+
+
+def _relaxed(P, quads, fixed, changed, rings=2, sweeps=_RELAX):
+    """``P``, the free nodes near quads ``changed`` moved to their edge neighbours' mean.
+
+    The nodes of the quads within ``rings`` of them, in Jacobi sweeps; the
+    nodes further out stay where they are.
+    """
+    ptr, qid = _stars(quads, len(P))
+    region = np.asarray(changed)
+    for _ in range(rings):
+        nodes = np.unique(quads[region])
+        region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    move = np.unique(quads[region])
+    move = move[~fixed[move]]
+    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    deg = np.bincount(e.ravel(), minlength=len(P)).astype(float)
+    P = P.copy()
+    for _ in range(sweeps):
+        acc = np.zeros_like(P)
+        np.add.at(acc, e[:, 0], P[e[:, 1]])
+        np.add.at(acc, e[:, 1], P[e[:, 0]])
+        P[move] = acc[move] / deg[move, None]
+    return P
+
+
 def _polished(P, quads, fixed, bound, work):
     """Min-max smoothing around the quads under ``bound``; returns ``P`` and the worst corner."""
     bad = np.flatnonzero(corner_jacobians(P, quads).min(1) < bound)
@@ -384,6 +483,11 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     if len(flat):
         P3, Q3, h3, f3 = pillow(P, quads, h, fixed, flat)
         cands.append((P3, _swapped(P3, Q3, f3, bound), h3, f3))
+    doublets = _sharp_doublets(P, quads, fixed, bound)
+    if doublets:
+        split = _split_doublets(P, quads, h, fixed, doublets)
+        if split is not None:
+            cands.append(split)
     best = None
     for Pc, Qc, hc, fc in cands:
         Pc, worst = _polished(Pc, Qc, fc, bound, work)

@@ -299,3 +299,42 @@ def test_the_last_finer_pattern_search_takes_a_stalled_face_over_its_bound(monke
     assert np.array_equal(fine[1], Q) and np.array_equal(plain[1], Q)
     assert np.array_equal(fine[0][:nb], P[:nb])
     assert corner_jacobians(plain[0], Q).min() < 0.999 <= corner_jacobians(fine[0], Q).min()
+
+
+# b3d_M6_screw face 6: a sliver triangle at the thread's run-out (corners of 120°, 15° and
+# 45°, a straight node on one side), pillowed by the pipeline: the 15° corner in two quads
+_SLIVER_P = np.array(
+    [[-0.3508, -0.0625], [-0.2033, -0.1475], [-0.2771, -0.0738], [-0.3508, 0.0],
+     [-0.3332, -0.0641], [-0.274, -0.0977], [-0.2943, -0.0692], [-0.3331, -0.0352]]
+)  # fmt: skip
+_SLIVER_Q = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5, 6, 7]])
+# as_nist_ctc_01 face 67: six boundary nodes, its 57.5° corner in two quads
+_HEXAGON_P = np.array(
+    [[7.854, 0.0], [7.854, 15.0], [-0.8014, 24.3423], [-7.854, 35.0], [-7.854, 22.5],
+     [-7.854, 10.0], [-1.0513, 16.715]]
+)  # fmt: skip
+_HEXAGON_Q = np.array([[0, 1, 2, 6], [4, 5, 0, 6], [2, 3, 4, 6]])
+
+
+@pytest.mark.parametrize(
+    "P, Q, nb, sharp",
+    [(_SLIVER_P, _SLIVER_Q, 4, 1), (_HEXAGON_P, _HEXAGON_Q, 6, 0)],
+    ids=["sliver", "hexagon"],
+)
+def test_a_sharp_corner_split_in_two_quads_gets_one(P, Q, nb, sharp):
+    """Halves of a 15° or 57.5° corner are under the bound; the doublet split mends it.
+
+    (Before it: the sliver stayed at 0.131 against its bound 0.233, the hexagon at
+    0.481 against 0.497.)
+    """
+    bound = face_bound([P[:nb]])
+    assert corner_jacobians(P, Q).min() < bound
+    P2, Q2, h2 = improve_worst(P, Q, np.ones(len(P)), nb, bound)
+    assert corner_jacobians(P2, Q2).min() >= bound
+    assert np.array_equal(P2[:nb], P[:nb])
+    assert np.count_nonzero((Q2 == sharp).any(1)) == 1
+    assert len(h2) == len(P2)
+    # a conforming mesh: each interior edge in two quads, each boundary edge in one
+    e = np.sort(np.concatenate([Q2[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    _, uses = np.unique(e, axis=0, return_counts=True)
+    assert set(uses.tolist()) == {1, 2} and np.count_nonzero(uses == 1) == nb
