@@ -23,7 +23,13 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
 * what is left: *angle swaps*, one edge of a bad quad at a time, each tried
   with its two quads min-max smoothed and kept if the face's worst gains;
   then, on a face still under its bound, one more min-max smoothing with a
-  finer pattern search (``_FINE``), which keeps its best and cannot lose.
+  finer pattern search (``_FINE``), which keeps its best and cannot lose;
+* last, *re-split regions*: the quads within one to three rings of the worst
+  one are removed and their boundary loop meshed by the face pipeline itself
+  (``_face.mesh_face_loops``, without and with its own worst pass), put back
+  and min-max smoothed, kept if the worst gains (a strip whose sides have 6
+  and 4 segments, the letters of as_nist_ctc_01, the gap of as_ANC101's
+  bores); with a work budget of its own (``_RESPLIT_WORK``).
 
 Of the variants (as it is, valence-swapped, pillowed, doublets split) each
 is min-max smoothed and the one with the best worst corner kept; boundary
@@ -61,6 +67,11 @@ _FINE = (_HALVINGS + 2, 1e-5)
 _FINE_SCHEDULES = None
 #: Jacobi sweeps of the relaxation before a doublet split's smoothing
 _RELAX = 50
+#: re-split regions: rings of quads around the worst one, rounds while the worst gains
+_RESPLIT_RINGS = 3
+_RESPLIT_ROUNDS = 2
+_RESPLIT_WORK = 4000  # node moves of their min-max smoothing, over all rounds
+_RESPLIT_PASS = (False, True)  # the pipeline on a region without, with its worst pass
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -449,6 +460,115 @@ def _angle_swaps(P, quads, fixed, bound, work):
     return w, Ps, Qs
 
 
+def _region_loop(quads, region):
+    """The boundary of quads ``region`` as one counter-clockwise loop of nodes, or ``None``.
+
+    ``None`` unless the region is a disk: its boundary edges one simple cycle.
+    """
+    sub = quads[region]
+    e = np.concatenate([sub[:, [k, (k + 1) % 4]] for k in range(4)])
+    _, inv, cnt = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True, return_counts=True)
+    nxt = {}
+    for u, v in e[cnt[inv.ravel()] == 1].tolist():
+        if u in nxt:
+            return None  # the region touches itself at a node
+        nxt[u] = v
+    start = next(iter(nxt))
+    loop, v = [start], nxt[start]
+    while v != start and len(loop) <= len(nxt):
+        loop.append(v)
+        v = nxt.get(v, start)
+    return np.array(loop) if len(loop) == len(nxt) else None  # one cycle, not two
+
+
+def _rings_around(quads, seed, rings):
+    """Quads ``seed`` and the ``rings`` layers of quads around them."""
+    ptr, qid = _stars(quads, int(quads.max()) + 1)
+    region = np.asarray(seed)
+    for _ in range(rings):
+        nodes = np.unique(quads[region])
+        region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    return region
+
+
+def _resplit(P, quads, h, fixed, region, options):
+    """Quads ``region`` replaced by the face pipeline's mesh of their boundary loop.
+
+    The loop's nodes stay (the face's boundary nodes among them fixed, the
+    others free again afterwards); the nodes inside the region are dropped and
+    the new ones appended (``P[:n_fixed]`` keep their place). Returns ``P,
+    quads, h, fixed`` or ``None`` (no disk, or the pipeline failed on it).
+    """
+    from ._errors import CadquadError
+    from ._face import mesh_face_loops
+    from ._sizes import SizeFunction
+
+    loop = _region_loop(quads, region)
+    if loop is None or len(loop) < 4:
+        return None
+    X = P[loop]
+    seg = float(np.linalg.norm(np.roll(X, -1, axis=0) - X, axis=1).mean())
+    try:
+        Ps, Qs, _ = mesh_face_loops([X], SizeFunction(seg), options=options)
+    except CadquadError:
+        return None
+    k, n = len(loop), len(P)
+    idx = np.concatenate([loop, n + np.arange(len(Ps) - k)])
+    keep = np.ones(len(quads), dtype=bool)
+    keep[region] = False
+    Q2 = np.vstack([quads[keep], idx[Qs]])
+    P2 = np.vstack([P, Ps[k:]])
+    h2 = np.concatenate([h, np.full(len(Ps) - k, float(h[loop].mean()))])
+    f2 = np.concatenate([fixed, np.zeros(len(Ps) - k, dtype=bool)])
+    used = np.zeros(len(P2), dtype=bool)
+    used[: len(fixed)] = fixed
+    used[Q2.ravel()] = True
+    new_id = np.cumsum(used) - 1
+    return P2[used], new_id[Q2], h2[used], f2[used]
+
+
+_RESPLIT_DEPTH = [0]  # the pipeline's own worst pass on a region does not re-split in turn
+
+
+def _resplit_worst(best, bound, work, compiled):
+    """Re-split regions around the worst quad (one to three rings) while the worst gains.
+
+    Each region's loop is meshed by the face pipeline (no rings; without and
+    with its own worst pass), put in place and min-max smoothed with the
+    loop's free nodes; the best is kept if its worst corner gains. ``best`` is
+    ``(worst, P, quads, h, fixed)``; returns the same.
+    """
+    from ._face import FaceOptions
+
+    opts = [FaceOptions(rings=False, worst_pass=w, compiled=compiled) for w in _RESPLIT_PASS]
+    _RESPLIT_DEPTH[0] += 1
+    try:
+        for _ in range(_RESPLIT_ROUNDS):
+            worst, Pc, Qc, hc, fc = best
+            seed = [int(np.argmin(corner_jacobians(Pc, Qc).min(1)))]
+            found = None
+            for rings in range(1, _RESPLIT_RINGS + 1):
+                region = _rings_around(Qc, seed, rings)
+                for opt in opts:
+                    if work.spent:
+                        break
+                    cand = _resplit(Pc, Qc, hc, fc, region, opt)
+                    if cand is None:
+                        continue
+                    P2, Q2, h2, f2 = cand
+                    P2, w = _polished(P2, Q2, f2, bound, work)
+                    if w > worst + _GAIN and (found is None or w > found[0]):
+                        found = (w, P2, Q2, h2, f2)
+            if found is None:
+                break
+            best = found
+            if best[0] >= bound:
+                break
+    finally:
+        _RESPLIT_DEPTH[0] -= 1
+    return best
+
+
 def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     """Raise the quads under ``bound`` (see the module docstring); return ``P, quads, h``.
 
@@ -513,4 +633,8 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         wf = float(corner_jacobians(Pf, Qc).min())
         if wf > worst:
             best = (wf, Pf, Qc, hc, fc)
+    # last of all, the regions around the worst quad re-split by the face pipeline
+    # (a budget of their own: the faces they mend have often spent the first)
+    if best[0] < bound and not _RESPLIT_DEPTH[0]:
+        best = _resplit_worst(best, bound, _Work(_RESPLIT_WORK, kern), compiled)
     return best[1], best[2], best[3]

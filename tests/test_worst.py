@@ -119,6 +119,7 @@ def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
     monkeypatch.setattr(worst, "_sweep_colour", counted)
     monkeypatch.setattr(worst, "_WORK_BASE", 200)
     monkeypatch.setattr(worst, "_WORK_PER_QUAD", 0.0)
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # the re-split has a budget of its own
     P2, Q2, _ = improve_worst(P, Q, h, nb, bound)
     # the last sweep may start with some budget left and overrun it by one colour
     assert 200 <= sum(moves) < 200 + max(moves)
@@ -293,6 +294,7 @@ def test_the_last_finer_pattern_search_takes_a_stalled_face_over_its_bound(monke
     P = P.copy()
     k = nb + int(np.argmin(np.linalg.norm(P[nb:] - [0.25, 0.25], axis=1)))
     P[k] = [0.08, 0.1]  # the squeezed grid above, held to a bound near its optimum
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # (a re-split would mend it too)
     fine = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
     monkeypatch.setattr(worst, "_FINE", (worst._HALVINGS, worst._GAIN))  # no finer search
     plain = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
@@ -338,3 +340,43 @@ def test_a_sharp_corner_split_in_two_quads_gets_one(P, Q, nb, sharp):
     e = np.sort(np.concatenate([Q2[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
     _, uses = np.unique(e, axis=0, return_counts=True)
     assert set(uses.tolist()) == {1, 2} and np.count_nonzero(uses == 1) == nb
+
+
+# as_nist_ctc_01 face 131: a strip 16.2 x 2 with 6 segments on one long side, 4 on the other
+_STRIP_P = np.array(
+    [[0.0, 2.0], [0.0, 0.0], [2.7281, 0.0], [5.4857, 0.0], [8.2335, 0.0], [10.9739, 0.0],
+     [13.7054, 0.0], [16.2064, 0.0], [16.2064, 2.0], [12.304, 2.0], [8.2055, 2.0],
+     [4.1021, 2.0], [8.9795, 1.064], [10.8798, 1.0297]]
+)  # fmt: skip
+_STRIP_Q = np.array(
+    [[10, 11, 2, 3], [3, 4, 12, 10], [11, 0, 1, 2], [13, 9, 10, 12], [12, 4, 5, 13],
+     [9, 13, 5, 6], [6, 7, 8, 9]]
+)  # fmt: skip
+
+
+def test_a_region_around_the_worst_quad_is_re_split_by_the_face_pipeline(monkeypatch):
+    """The strip stalls at 0.592 under swaps and smoothing; its middle re-split does not."""
+    import cadquad._worst as worst
+
+    P, Q, nb = _STRIP_P, _STRIP_Q, 12
+    P2, Q2, h2 = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    assert corner_jacobians(P2, Q2).min() >= 0.6
+    assert np.array_equal(P2[:nb], P[:nb]) and len(h2) == len(P2)
+    assert (np.bincount(Q2.ravel(), minlength=len(P2)) > 0).all()  # no node left out
+    e = np.sort(np.concatenate([Q2[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    _, uses = np.unique(e, axis=0, return_counts=True)
+    assert set(uses.tolist()) == {1, 2} and np.count_nonzero(uses == 1) == nb
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # no region re-split
+    P3, Q3, _ = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    assert corner_jacobians(P3, Q3).min() < 0.6
+
+
+def test_a_region_s_loop_is_its_boundary_or_none():
+    from cadquad._worst import _region_loop
+
+    P, Q, nb = _grid(3)
+    loop = _region_loop(Q, np.arange(len(Q)))
+    assert loop is not None and set(loop.tolist()) == set(range(nb))
+    assert len(_region_loop(Q, np.array([0]))) == 4
+    ring = np.flatnonzero(~(np.abs(P[Q].mean(1) - 0.5) < 0.2).all(1))  # all but the middle
+    assert _region_loop(Q, ring) is None  # an annulus: two loops
