@@ -43,6 +43,8 @@ numpy (the reference).
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from ._geom2d import corner_jacobians
@@ -69,9 +71,9 @@ _FINE_SCHEDULES = None
 _RELAX = 50
 #: re-split regions: rings of quads around the worst one, rounds while the worst gains
 _RESPLIT_RINGS = 3
-_RESPLIT_ROUNDS = 2
+_RESPLIT_ROUNDS = 1  # (a second round, from the mended mesh, gained nothing on the real parts)
 _RESPLIT_WORK = 4000  # node moves of their min-max smoothing, over all rounds
-_RESPLIT_PASS = (False, True)  # the pipeline on a region without, with its worst pass
+_RESPLIT_INNER = 0.1  # the share of its work cap that the worst pass of a region gets
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -497,7 +499,8 @@ def _resplit(P, quads, h, fixed, region, options):
     The loop's nodes stay (the face's boundary nodes among them fixed, the
     others free again afterwards); the nodes inside the region are dropped and
     the new ones appended (``P[:n_fixed]`` keep their place). Returns ``P,
-    quads, h, fixed`` or ``None`` (no disk, or the pipeline failed on it).
+    quads, h, fixed`` and the indices of the new quads (the last ones), or
+    ``None`` (no disk, or the pipeline failed on it).
     """
     from ._errors import CadquadError
     from ._face import mesh_face_loops
@@ -524,7 +527,8 @@ def _resplit(P, quads, h, fixed, region, options):
     used[: len(fixed)] = fixed
     used[Q2.ravel()] = True
     new_id = np.cumsum(used) - 1
-    return P2[used], new_id[Q2], h2[used], f2[used]
+    fresh = np.arange(len(Q2) - len(Qs), len(Q2))
+    return P2[used], new_id[Q2], h2[used], f2[used], fresh
 
 
 _RESPLIT_DEPTH = [0]  # the pipeline's own worst pass on a region does not re-split in turn
@@ -540,25 +544,32 @@ def _resplit_worst(best, bound, work, compiled):
     """
     from ._face import FaceOptions
 
-    opts = [FaceOptions(rings=False, worst_pass=w, compiled=compiled) for w in _RESPLIT_PASS]
+    # one pipeline per region (no retry variants, no boundary trade): a region is small;
+    # its own worst pass (which costs more than the rest) only on the largest region
+    plain = FaceOptions(
+        rings=False, worst_pass=False, compiled=compiled, retry_guards=(), retry_weights=(),
+        boundary_trade=False,
+    )  # fmt: skip
+    tries = [(r, plain) for r in range(1, _RESPLIT_RINGS + 1)]
+    tries += [(r, replace(plain, worst_pass=True)) for r in range(1, _RESPLIT_RINGS + 1)][-1:]
     _RESPLIT_DEPTH[0] += 1
     try:
         for _ in range(_RESPLIT_ROUNDS):
             worst, Pc, Qc, hc, fc = best
             seed = [int(np.argmin(corner_jacobians(Pc, Qc).min(1)))]
             found = None
-            for rings in range(1, _RESPLIT_RINGS + 1):
-                region = _rings_around(Qc, seed, rings)
-                for opt in opts:
-                    if work.spent:
-                        break
-                    cand = _resplit(Pc, Qc, hc, fc, region, opt)
-                    if cand is None:
-                        continue
-                    P2, Q2, h2, f2 = cand
-                    P2, w = _polished(P2, Q2, f2, bound, work)
-                    if w > worst + _GAIN and (found is None or w > found[0]):
-                        found = (w, P2, Q2, h2, f2)
+            for rings, opt in tries:
+                if work.spent or (found is not None and found[0] >= bound):
+                    break  # the smallest region that mends the face
+                cand = _resplit(Pc, Qc, hc, fc, _rings_around(Qc, seed, rings), opt)
+                if cand is None:
+                    continue
+                P2, Q2, h2, f2, fresh = cand
+                # the rest of the face is as it was: only the new quads are smoothed
+                P2 = _minmax_smooth(P2, Q2, f2, fresh, bound, work)
+                w = float(corner_jacobians(P2, Q2).min())
+                if w > worst + _GAIN and (found is None or w > found[0]):
+                    found = (w, P2, Q2, h2, f2)
             if found is None:
                 break
             best = found
@@ -591,7 +602,8 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         from ._kernels import get_kernels
 
         kern = get_kernels()
-    work = _Work(_WORK_BASE + _WORK_PER_QUAD * len(quads), kern)
+    cap = _WORK_BASE + _WORK_PER_QUAD * len(quads)
+    work = _Work(cap * (_RESPLIT_INNER if _RESPLIT_DEPTH[0] else 1.0), kern)
     # candidates: the mesh as it is, with swaps near its bad quads, and with
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)
