@@ -89,12 +89,17 @@ def _install():
     _brep.mesh_face_job = _face_job(_brep.mesh_face_job)
     improve = _face.improve_worst
 
+    depth = [0]  # the pass re-splits regions through the face pipeline, and its pass
+
     def timed(*args, **kw):
         t = time.perf_counter()
+        depth[0] += 1
         try:
             return improve(*args, **kw)
         finally:
-            _pass_time[0] += time.perf_counter() - t
+            depth[0] -= 1
+            if not depth[0]:
+                _pass_time[0] += time.perf_counter() - t
 
     _face.improve_worst = timed
 

@@ -26,10 +26,10 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
   finer pattern search (``_FINE``), which keeps its best and cannot lose;
 * last, *re-split regions*: the quads within one to three rings of the worst
   one are removed and their boundary loop meshed by the face pipeline itself
-  (``_face.mesh_face_loops``, without and with its own worst pass), put back
-  and min-max smoothed, kept if the worst gains (a strip whose sides have 6
-  and 4 segments, the letters of as_nist_ctc_01, the gap of as_ANC101's
-  bores); with a work budget of its own (``_RESPLIT_WORK``).
+  (``_face.mesh_face_loops``; on the largest region also with its own worst
+  pass), put back and min-max smoothed, kept if the worst gains (a strip
+  whose sides have 6 and 4 segments, the letters of as_nist_ctc_01, the gap
+  of as_ANC101's bores); with a work budget of its own (``_RESPLIT_WORK``).
 
 Of the variants (as it is, valence-swapped, pillowed, doublets split) each
 is min-max smoothed and the one with the best worst corner kept; boundary
@@ -535,12 +535,14 @@ _RESPLIT_DEPTH = [0]  # the pipeline's own worst pass on a region does not re-sp
 
 
 def _resplit_worst(best, bound, work, compiled):
-    """Re-split regions around the worst quad (one to three rings) while the worst gains.
+    """Re-split regions around the worst quad (one to ``_RESPLIT_RINGS`` rings).
 
-    Each region's loop is meshed by the face pipeline (no rings; without and
-    with its own worst pass), put in place and min-max smoothed with the
-    loop's free nodes; the best is kept if its worst corner gains. ``best`` is
-    ``(worst, P, quads, h, fixed)``; returns the same.
+    Each region's loop is meshed by the face pipeline (no rings, retries or
+    boundary trade; the largest region once more with its own worst pass),
+    put in place and min-max smoothed with the loop's free nodes; the
+    smallest region that reaches ``bound``, else the best one, is kept if the
+    worst corner gains. ``best`` is ``(worst, P, quads, h, fixed)``; returns
+    the same.
     """
     from ._face import FaceOptions
 
