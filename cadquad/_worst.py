@@ -13,17 +13,28 @@ bound costs one look at its loops' angles. The causes it repairs, and how:
 * **an obtuse corner at a boundary node** (a coarse arc, a short segment
   against ``h`` beside a corner): no node motion can split it; the quad is
   pillowed (``_repair``), which gives the node a second quad;
+* **a sharp corner held by two quads** (a pillowed sliver, a 57.5° corner
+  split in two): the two quads become three around a new node, the corner's
+  one quad and two beside it (``_split_doublets``);
 * **a squeezed shape** (a 3-5 pair against a wall, a size jump): *min-max
   smoothing*, every free node near the bad quads moved to maximise a soft
   minimum of the scaled Jacobians of its quads (a pattern search, colour by
   colour) instead of the smoother's average;
 * what is left: *angle swaps*, one edge of a bad quad at a time, each tried
-  with its two quads min-max smoothed and kept if the face's worst gains.
+  with its two quads min-max smoothed and kept if the face's worst gains;
+  then, on a face still under its bound, one more min-max smoothing with a
+  finer pattern search (``_FINE``), which keeps its best and cannot lose;
+* last, *re-split regions*: the quads within one to three rings of the worst
+  one are removed and their boundary loop meshed by the face pipeline itself
+  (``_face.mesh_face_loops``; on the largest region also with its own worst
+  pass), put back and min-max smoothed, kept if the worst gains (a strip
+  whose sides have 6 and 4 segments, the letters of as_nist_ctc_01, the gap
+  of as_ANC101's bores); with a work budget of its own (``_RESPLIT_WORK``).
 
-Of the variants (as it is, valence-swapped, pillowed) each is min-max
-smoothed and the one with the best worst corner kept; boundary nodes never
-move (faces that share a CAD edge share its nodes). The work of a face is
-capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
+Of the variants (as it is, valence-swapped, pillowed, doublets split) each
+is min-max smoothed and the one with the best worst corner kept; boundary
+nodes never move (faces that share a CAD edge share its nodes). The work
+of a face is capped (``_WORK_BASE``, ``_WORK_PER_QUAD``, counted in node moves tried): a
 face the pass cannot mend (a topological cause no swap or pillow reaches)
 keeps the best mesh found when the cap is spent. The pattern search runs in
 a numba kernel when the pipeline's kernels are in use (``compiled``), else in
@@ -31,6 +42,8 @@ numpy (the reference).
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 
@@ -51,6 +64,16 @@ _HALVINGS = 4
 _TRIES = 2  # moves per step length before it is halved
 #: a node moves only for at least this gain of its star's worst corner
 _GAIN = 1e-4
+#: the last polish of a face still under its bound: more halvings, a smaller gain
+_FINE = (_HALVINGS + 2, 1e-5)
+_FINE_SCHEDULES = None
+#: Jacobi sweeps of the relaxation before a doublet split's smoothing
+_RELAX = 50
+#: re-split regions: rings of quads around the worst one, rounds while the worst gains
+_RESPLIT_RINGS = 3
+_RESPLIT_ROUNDS = 1  # (a second round, from the mended mesh, gained nothing on the real parts)
+_RESPLIT_WORK = 4000  # node moves of their min-max smoothing, over all rounds
+_RESPLIT_INNER = 0.1  # the share of its work cap that the worst pass of a region gets
 #: angle swaps: at most this many, one at a time, at the edges of this many worst quads,
 #: each candidate judged after a quick min-max smoothing (one cold sweep schedule)
 _SWAP_ROUNDS = 4
@@ -149,7 +172,7 @@ _DIR = np.column_stack(
 )
 
 
-def _sweep_colour(P, col, tau, work):
+def _sweep_colour(P, col, tau, work, pattern=None):
     """Pattern search of every node of ``col`` at once (they share no quad); in place.
 
     With ``work.kern`` the compiled transcription (``_kernels_nb.minmax_sweep``)
@@ -158,11 +181,12 @@ def _sweep_colour(P, col, tau, work):
     could go the other way (on the real parts and the catalogue the meshes came
     out identical; see README).
     """
+    halvings, gain = pattern or (_HALVINGS, _GAIN)
     work.left -= len(col.nodes)
     if work.kern is not None:
         return work.kern.minmax_sweep(
             P, col.nodes, col.stars, col.pad, col.at, col.step0, tau, _DIR,
-            _HALVINGS, _TRIES, _GAIN,
+            halvings, _TRIES, gain,
         )  # fmt: skip
     X = P[col.stars]  # (c, K, 4, 2)
     cur = _soft_min(X, col.pad, tau)
@@ -170,17 +194,17 @@ def _sweep_colour(P, col, tau, work):
     moved = np.zeros(len(col.nodes), dtype=bool)
     at = col.at[:, None, :, :, None]
     pad = col.pad[:, None]
-    for _ in range(_HALVINGS):
+    for _ in range(halvings):
         for _ in range(_TRIES):
             pos = P[col.nodes][:, None, :] + step[:, None, None] * _DIR[None]  # (c, D, 2)
             trial = np.where(at, pos[:, :, None, None, :], X[:, None])  # (c, D, K, 4, 2)
             val = _soft_min(trial, pad, tau)  # (c, D)
             k = np.argmax(val, axis=1)
             best = val[np.arange(len(k)), k]
-            gain = best > cur + _GAIN
-            if not gain.any():
+            up = best > cur + gain
+            if not up.any():
                 break
-            g = np.flatnonzero(gain)
+            g = np.flatnonzero(up)
             P[col.nodes[g]] = pos[g, k[g]]
             cur[g] = best[g]
             moved[g] = True
@@ -189,7 +213,7 @@ def _sweep_colour(P, col, tau, work):
     return moved.any()
 
 
-def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
+def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None, pattern=None):
     """Min-max smoothing of the free nodes of quads ``bad`` and of their neighbours.
 
     Gauss-Seidel sweeps, colour by colour, at the temperatures of each of
@@ -223,7 +247,7 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None):
                 for col in colours:
                     if work.spent:
                         break
-                    moved |= _sweep_colour(P, col, tau, work)
+                    moved |= _sweep_colour(P, col, tau, work, pattern)
                 worst = float(corner_jacobians(P, rq).min())
                 stalled = 0 if worst > best[0] + _GAIN else stalled + 1
                 if worst > best[0]:
@@ -244,6 +268,100 @@ def _flat_fixed_corners(P, quads, fixed, sj, bound):
     e2 = np.roll(Q, 1, axis=1) - Q
     obtuse = (e1 * e2).sum(-1) < 0
     return np.flatnonzero((fixed[quads] & obtuse & (sj < bound)).any(1))
+
+
+def _sharp_doublets(P, quads, fixed, bound):
+    """Fixed nodes in two quads whose halves of the node's angle are under ``bound``.
+
+    Such a node (a sharp corner that a pillow or a pipeline repair split) is
+    better in one quad, if the whole angle is not blunter than 120° (``sin θ``
+    then beats ``sin θ/2``). Returns ``(node, quad, quad)`` triples.
+    """
+    v = quads.ravel()
+    cnt = np.bincount(v, minlength=len(P))
+    out = []
+    for b in np.flatnonzero(fixed & (cnt == 2)):
+        q = np.flatnonzero((quads == b).any(1))
+        theta = 0.0
+        for k in q:
+            c = int(np.flatnonzero(quads[k] == b)[0])
+            e1 = P[quads[k, (c + 1) % 4]] - P[b]
+            e2 = P[quads[k, (c + 3) % 4]] - P[b]
+            theta += np.arctan2(e1[0] * e2[1] - e1[1] * e2[0], e1 @ e2) % (2 * np.pi)
+        if np.sin(theta / 2) < bound and theta < np.radians(120):
+            out.append((int(b), int(q[0]), int(q[1])))
+    return out
+
+
+def _split_doublets(P, quads, h, fixed, which):
+    """Give each node of ``which`` (``_sharp_doublets``) one quad: two quads become three.
+
+    The two quads at the node ``B`` share its interior edge ``B-b`` and form
+    the hexagon ``B z t b u w``; it is re-split into ``[w B z y]`` (the node's
+    one quad), ``[y z t b]`` and ``[y b u w]`` around a new free node ``y``
+    (placed at the mean of ``w``, ``z``, ``b``). The quads can start folded,
+    which the min-max smoothing does not always undo (a pillowed sliver
+    triangle of b3d_M6_screw stayed at -0.01), so the free nodes within two
+    rings of the changed quads are first relaxed to the mean of their edge
+    neighbours (``_relaxed``). Doublets that share a quad are split once.
+    """
+    P, quads, h, fixed = P.copy(), quads.copy(), h.copy(), fixed.copy()
+    used, new_pts, new_h, extra = set(), [], [], []
+    for B, q1, q2 in which:
+        if q1 in used or q2 in used:
+            continue
+        r1 = np.roll(quads[q1], -int(np.flatnonzero(quads[q1] == B)[0]))
+        r2 = np.roll(quads[q2], -int(np.flatnonzero(quads[q2] == B)[0]))
+        if r1[1] == r2[3]:  # r1 = [B z t b] ends in the shared node, r2 = [B b u w]
+            r1, r2 = r2, r1
+        if r1[3] != r2[1]:
+            continue  # not two quads sharing an edge at B
+        z, t, b = r1[1], r1[2], r1[3]
+        u, w = r2[2], r2[3]
+        if len({int(B), int(z), int(t), int(b), int(u), int(w)}) < 6:
+            continue
+        y = len(P) + len(new_pts)
+        new_pts.append((P[w] + P[z] + P[b]) / 3)
+        new_h.append(h[b])
+        quads[q1] = [w, B, z, y]
+        quads[q2] = [y, z, t, b]
+        extra.append([y, b, u, w])
+        used |= {q1, q2}
+    if not extra:
+        return None
+    P = np.vstack([P, np.array(new_pts)])
+    h = np.concatenate([h, new_h])
+    fixed = np.concatenate([fixed, np.zeros(len(new_pts), dtype=bool)])
+    quads = np.vstack([quads, np.array(extra, dtype=quads.dtype)])
+    changed = np.concatenate(
+        [np.array(sorted(used)), len(quads) - len(extra) + np.arange(len(extra))]
+    )
+    return _relaxed(P, quads, fixed, changed), quads, h, fixed
+
+
+def _relaxed(P, quads, fixed, changed, rings=2, sweeps=_RELAX):
+    """``P``, the free nodes near quads ``changed`` moved to their edge neighbours' mean.
+
+    The nodes of the quads within ``rings`` of them, in Jacobi sweeps; the
+    nodes further out stay where they are.
+    """
+    ptr, qid = _stars(quads, len(P))
+    region = np.asarray(changed)
+    for _ in range(rings):
+        nodes = np.unique(quads[region])
+        region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    move = np.unique(quads[region])
+    move = move[~fixed[move]]
+    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    deg = np.bincount(e.ravel(), minlength=len(P)).astype(float)
+    P = P.copy()
+    for _ in range(sweeps):
+        acc = np.zeros_like(P)
+        np.add.at(acc, e[:, 0], P[e[:, 1]])
+        np.add.at(acc, e[:, 1], P[e[:, 0]])
+        P[move] = acc[move] / deg[move, None]
+    return P
 
 
 def _polished(P, quads, fixed, bound, work):
@@ -312,29 +430,156 @@ def _angle_swaps(P, quads, fixed, bound, work):
     lowers the face's total shortfall under the bound without lowering its
     worst corner, is smoothed in full and returned as ``(worst, P, quads)``,
     else ``None``. Unlike ``_swap`` this counts angles, not valences, and may
-    take a quad from a boundary node or give it one.
+    take a quad from a boundary node or give it one. Candidates whose new quads
+    start folded are tried too, when none of the others gains: the smoothing may
+    unfold them (as_ANC101's face 30, a 90° corner held by two quads, is mended
+    by such a swap: 0.466 → 0.642).
     """
     q_min = corner_jacobians(P, quads).min(1)
     worst, deficit = float(q_min.min()), float(np.minimum(q_min - bound, 0.0).sum())
     bad = np.argsort(q_min)[:_SWAP_QUADS]
     bad = bad[q_min[bad] < bound]
+    cands = _swap_candidates(quads, bad)
+    folded = [corner_jacobians(P, new).min() <= 0 for _, _, new in cands]
     best = None
-    for q, r, new in _swap_candidates(quads, bad):
-        if work.spent:
+    for fold in (False, True):  # the candidates that start folded only if no other gains
+        for (q, r, new), f in zip(cands, folded):
+            if f != fold or work.spent:
+                continue
+            Qs = quads.copy()
+            Qs[q], Qs[r] = new
+            Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
+            w, d = _deficit(Ps, Qs, bound)
+            if w > 0 and w >= worst - _GAIN and d > deficit + _GAIN:
+                if best is None or d > best[0]:
+                    best = (d, Ps, Qs)
+        if best is not None:
             break
-        if corner_jacobians(P, new).min() <= 0:
-            continue
-        Qs = quads.copy()
-        Qs[q], Qs[r] = new
-        Ps = _minmax_smooth(P, Qs, fixed, np.array([q, r]), bound, work, _QUICK)
-        w, d = _deficit(Ps, Qs, bound)
-        if w >= worst - _GAIN and d > deficit + _GAIN and (best is None or d > best[0]):
-            best = (d, Ps, Qs)
     if best is None:
         return None
     _, Ps, Qs = best
     Ps, w = _polished(Ps, Qs, fixed, bound, work)
     return w, Ps, Qs
+
+
+def _region_loop(quads, region):
+    """The boundary of quads ``region`` as one counter-clockwise loop of nodes, or ``None``.
+
+    ``None`` unless the region is a disk: its boundary edges one simple cycle.
+    """
+    sub = quads[region]
+    e = np.concatenate([sub[:, [k, (k + 1) % 4]] for k in range(4)])
+    _, inv, cnt = np.unique(np.sort(e, axis=1), axis=0, return_inverse=True, return_counts=True)
+    nxt = {}
+    for u, v in e[cnt[inv.ravel()] == 1].tolist():
+        if u in nxt:
+            return None  # the region touches itself at a node
+        nxt[u] = v
+    start = next(iter(nxt))
+    loop, v = [start], nxt[start]
+    while v != start and len(loop) <= len(nxt):
+        loop.append(v)
+        v = nxt.get(v, start)
+    return np.array(loop) if len(loop) == len(nxt) else None  # one cycle, not two
+
+
+def _rings_around(quads, seed, rings):
+    """Quads ``seed`` and the ``rings`` layers of quads around them."""
+    ptr, qid = _stars(quads, int(quads.max()) + 1)
+    region = np.asarray(seed)
+    for _ in range(rings):
+        nodes = np.unique(quads[region])
+        region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
+    return region
+
+
+def _resplit(P, quads, h, fixed, region, options):
+    """Quads ``region`` replaced by the face pipeline's mesh of their boundary loop.
+
+    The loop's nodes stay (the face's boundary nodes among them fixed, the
+    others free again afterwards); the nodes inside the region are dropped and
+    the new ones appended (``P[:n_fixed]`` keep their place). Returns ``P,
+    quads, h, fixed`` and the indices of the new quads (the last ones), or
+    ``None`` (no disk, or the pipeline failed on it).
+    """
+    from ._errors import CadquadError
+    from ._face import mesh_face_loops
+    from ._sizes import SizeFunction
+
+    loop = _region_loop(quads, region)
+    if loop is None or len(loop) < 4:
+        return None
+    X = P[loop]
+    seg = float(np.linalg.norm(np.roll(X, -1, axis=0) - X, axis=1).mean())
+    try:
+        Ps, Qs, _ = mesh_face_loops([X], SizeFunction(seg), options=options)
+    except CadquadError:
+        return None
+    k, n = len(loop), len(P)
+    idx = np.concatenate([loop, n + np.arange(len(Ps) - k)])
+    keep = np.ones(len(quads), dtype=bool)
+    keep[region] = False
+    Q2 = np.vstack([quads[keep], idx[Qs]])
+    P2 = np.vstack([P, Ps[k:]])
+    h2 = np.concatenate([h, np.full(len(Ps) - k, float(h[loop].mean()))])
+    f2 = np.concatenate([fixed, np.zeros(len(Ps) - k, dtype=bool)])
+    used = np.zeros(len(P2), dtype=bool)
+    used[: len(fixed)] = fixed
+    used[Q2.ravel()] = True
+    new_id = np.cumsum(used) - 1
+    fresh = np.arange(len(Q2) - len(Qs), len(Q2))
+    return P2[used], new_id[Q2], h2[used], f2[used], fresh
+
+
+_RESPLIT_DEPTH = [0]  # the pipeline's own worst pass on a region does not re-split in turn
+
+
+def _resplit_worst(best, bound, work, compiled):
+    """Re-split regions around the worst quad (one to ``_RESPLIT_RINGS`` rings).
+
+    Each region's loop is meshed by the face pipeline (no rings, retries or
+    boundary trade; the largest region once more with its own worst pass),
+    put in place and min-max smoothed with the loop's free nodes; the
+    smallest region that reaches ``bound``, else the best one, is kept if the
+    worst corner gains. ``best`` is ``(worst, P, quads, h, fixed)``; returns
+    the same.
+    """
+    from ._face import FaceOptions
+
+    # one pipeline per region (no retry variants, no boundary trade): a region is small;
+    # its own worst pass (which costs more than the rest) only on the largest region
+    plain = FaceOptions(
+        rings=False, worst_pass=False, compiled=compiled, retry_guards=(), retry_weights=(),
+        boundary_trade=False,
+    )  # fmt: skip
+    tries = [(r, plain) for r in range(1, _RESPLIT_RINGS + 1)]
+    tries += [(r, replace(plain, worst_pass=True)) for r in range(1, _RESPLIT_RINGS + 1)][-1:]
+    _RESPLIT_DEPTH[0] += 1
+    try:
+        for _ in range(_RESPLIT_ROUNDS):
+            worst, Pc, Qc, hc, fc = best
+            seed = [int(np.argmin(corner_jacobians(Pc, Qc).min(1)))]
+            found = None
+            for rings, opt in tries:
+                if work.spent or (found is not None and found[0] >= bound):
+                    break  # the smallest region that mends the face
+                cand = _resplit(Pc, Qc, hc, fc, _rings_around(Qc, seed, rings), opt)
+                if cand is None:
+                    continue
+                P2, Q2, h2, f2, fresh = cand
+                # the rest of the face is as it was: only the new quads are smoothed
+                P2 = _minmax_smooth(P2, Q2, f2, fresh, bound, work)
+                w = float(corner_jacobians(P2, Q2).min())
+                if w > worst + _GAIN and (found is None or w > found[0]):
+                    found = (w, P2, Q2, h2, f2)
+            if found is None:
+                break
+            best = found
+            if best[0] >= bound:
+                break
+    finally:
+        _RESPLIT_DEPTH[0] -= 1
+    return best
 
 
 def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
@@ -359,7 +604,8 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         from ._kernels import get_kernels
 
         kern = get_kernels()
-    work = _Work(_WORK_BASE + _WORK_PER_QUAD * len(quads), kern)
+    cap = _WORK_BASE + _WORK_PER_QUAD * len(quads)
+    work = _Work(cap * (_RESPLIT_INNER if _RESPLIT_DEPTH[0] else 1.0), kern)
     # candidates: the mesh as it is, with swaps near its bad quads, and with
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)
@@ -371,6 +617,11 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     if len(flat):
         P3, Q3, h3, f3 = pillow(P, quads, h, fixed, flat)
         cands.append((P3, _swapped(P3, Q3, f3, bound), h3, f3))
+    doublets = _sharp_doublets(P, quads, fixed, bound)
+    if doublets:
+        split = _split_doublets(P, quads, h, fixed, doublets)
+        if split is not None:
+            cands.append(split)
     best = None
     for Pc, Qc, hc, fc in cands:
         Pc, worst = _polished(Pc, Qc, fc, bound, work)
@@ -387,4 +638,17 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
         if found is None or found[0] < worst - _GAIN:
             break
         best = (*found, hc, fc)
+    # last, a finer pattern search from the best (it keeps its best sweep, so it
+    # cannot lose): a mesh stalled by the step floor or by the gain threshold
+    if best[0] < bound and not work.spent:
+        worst, Pc, Qc, hc, fc = best
+        bad = np.flatnonzero(corner_jacobians(Pc, Qc).min(1) < bound)
+        Pf = _minmax_smooth(Pc, Qc, fc, bad, bound, work, _FINE_SCHEDULES, _FINE)
+        wf = float(corner_jacobians(Pf, Qc).min())
+        if wf > worst:
+            best = (wf, Pf, Qc, hc, fc)
+    # last of all, the regions around the worst quad re-split by the face pipeline
+    # (a budget of their own: the faces they mend have often spent the first)
+    if best[0] < bound and not _RESPLIT_DEPTH[0]:
+        best = _resplit_worst(best, bound, _Work(_RESPLIT_WORK, kern), compiled)
     return best[1], best[2], best[3]

@@ -112,13 +112,14 @@ def test_the_pass_stops_at_its_work_cap_and_keeps_the_best_found(monkeypatch):
     moves = []
     sweep = worst._sweep_colour
 
-    def counted(P, col, tau, work):
+    def counted(P, col, tau, work, pattern=None):
         moves.append(len(col.nodes))
-        return sweep(P, col, tau, work)
+        return sweep(P, col, tau, work, pattern)
 
     monkeypatch.setattr(worst, "_sweep_colour", counted)
     monkeypatch.setattr(worst, "_WORK_BASE", 200)
     monkeypatch.setattr(worst, "_WORK_PER_QUAD", 0.0)
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # the re-split has a budget of its own
     P2, Q2, _ = improve_worst(P, Q, h, nb, bound)
     # the last sweep may start with some budget left and overrun it by one colour
     assert 200 <= sum(moves) < 200 + max(moves)
@@ -197,3 +198,185 @@ def test_the_pipeline_s_pass_gives_the_same_mesh_with_and_without_the_kernel(mon
     ref = cadquad.mesh(d.geometry, size=d.size, compiled=False)
     assert np.array_equal(fast.quads, ref.quads)
     assert np.array_equal(fast.points, ref.points)
+
+
+# Faces of real parts under their bound before the pass, as the pass received them
+# (benchmarks/worst.py --real; coordinates rounded to 0.001): boundary nodes first.
+# as_ANC101 face 30: an inverted U, 14 boundary nodes, two interior nodes; its top right
+# 90° corner held by two quads (SJ 0.466)
+_U_P = np.array(
+    [
+        [-9.483, 0.0],
+        [-0.0, 0.0],
+        [-0.0, 10.0],
+        [-7.839, 10.0],
+        [-15.679, 10.0],
+        [-23.518, 10.0],
+        [-31.357, 10.0],
+        [-39.197, 10.0],
+        [-39.197, 4.326],
+        [-39.197, 0.0],
+        [-28.297, 0.0],
+        [-28.297, 5.0],
+        [-18.89, 5.0],
+        [-9.483, 5.0],
+        [-10.685, 7.315],
+        [-15.38, 7.428],
+    ]
+)
+_U_Q = np.array(
+    [
+        [15, 12, 13, 14],
+        [14, 3, 4, 15],
+        [12, 15, 4, 5],
+        [5, 6, 11, 12],
+        [2, 3, 14, 13],
+        [13, 0, 1, 2],
+        [11, 6, 7, 8],
+        [8, 9, 10, 11],
+    ]
+)
+# occt_bm2_lever face 41: a 12-gon (a circle of 12 chords), 7 quads and two interior nodes
+_DISK_P = np.array(
+    [
+        [231.0, 235.055],
+        [229.499, 240.548],
+        [225.452, 244.554],
+        [219.945, 246.0],
+        [214.452, 244.499],
+        [210.446, 240.452],
+        [209.0, 234.945],
+        [210.501, 229.452],
+        [214.548, 225.446],
+        [220.055, 224.0],
+        [225.548, 225.501],
+        [229.554, 229.548],
+        [219.222, 237.551],
+        [217.338, 231.38],
+    ]
+)
+_DISK_Q = np.array(
+    [
+        [11, 0, 1, 2],
+        [12, 13, 10, 11],
+        [2, 3, 12, 11],
+        [6, 7, 8, 13],
+        [13, 12, 5, 6],
+        [8, 9, 10, 13],
+        [12, 3, 4, 5],
+    ]
+)
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+@pytest.mark.parametrize(
+    "face, nb", [((_U_P, _U_Q), 14), ((_DISK_P, _DISK_Q), 12)], ids=["u_shape", "disk"]
+)
+def test_an_angle_swap_through_a_folded_pair_reaches_the_bound(face, nb, compiled):
+    """The swap that mends these faces folds its two quads until min-max smoothing unfolds them.
+
+    (Candidates whose new quads start inverted were skipped: both faces stayed at
+    0.466 and 0.538.)
+    """
+    P, Q = face
+    assert corner_jacobians(P, Q).min() < 0.6
+    P2, Q2, _ = improve_worst(P, Q, np.ones(len(P)), nb, 0.6, compiled=compiled)
+    assert corner_jacobians(P2, Q2).min() >= 0.6
+    assert np.array_equal(P2[:nb], P[:nb])
+    assert (np.bincount(Q2.ravel(), minlength=len(P2)) > 0).all()  # no node left out
+
+
+def test_the_last_finer_pattern_search_takes_a_stalled_face_over_its_bound(monkeypatch):
+    """The pattern search's step floor and gain stop short of a bound; a finer one does not."""
+    import cadquad._worst as worst
+
+    P, Q, nb = _grid()
+    P = P.copy()
+    k = nb + int(np.argmin(np.linalg.norm(P[nb:] - [0.25, 0.25], axis=1)))
+    P[k] = [0.08, 0.1]  # the squeezed grid above, held to a bound near its optimum
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # (a re-split would mend it too)
+    fine = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
+    monkeypatch.setattr(worst, "_FINE", (worst._HALVINGS, worst._GAIN))  # no finer search
+    plain = improve_worst(P, Q, np.full(len(P), 0.25), nb, 0.999)
+    assert np.array_equal(fine[1], Q) and np.array_equal(plain[1], Q)
+    assert np.array_equal(fine[0][:nb], P[:nb])
+    assert corner_jacobians(plain[0], Q).min() < 0.999 <= corner_jacobians(fine[0], Q).min()
+
+
+# b3d_M6_screw face 6: a sliver triangle at the thread's run-out (corners of 120°, 15° and
+# 45°, a straight node on one side), pillowed by the pipeline: the 15° corner in two quads
+_SLIVER_P = np.array(
+    [[-0.3508, -0.0625], [-0.2033, -0.1475], [-0.2771, -0.0738], [-0.3508, 0.0],
+     [-0.3332, -0.0641], [-0.274, -0.0977], [-0.2943, -0.0692], [-0.3331, -0.0352]]
+)  # fmt: skip
+_SLIVER_Q = np.array([[0, 1, 5, 4], [1, 2, 6, 5], [2, 3, 7, 6], [3, 0, 4, 7], [4, 5, 6, 7]])
+# as_nist_ctc_01 face 67: six boundary nodes, its 57.5° corner in two quads
+_HEXAGON_P = np.array(
+    [[7.854, 0.0], [7.854, 15.0], [-0.8014, 24.3423], [-7.854, 35.0], [-7.854, 22.5],
+     [-7.854, 10.0], [-1.0513, 16.715]]
+)  # fmt: skip
+_HEXAGON_Q = np.array([[0, 1, 2, 6], [4, 5, 0, 6], [2, 3, 4, 6]])
+
+
+@pytest.mark.parametrize(
+    "P, Q, nb, sharp",
+    [(_SLIVER_P, _SLIVER_Q, 4, 1), (_HEXAGON_P, _HEXAGON_Q, 6, 0)],
+    ids=["sliver", "hexagon"],
+)
+def test_a_sharp_corner_split_in_two_quads_gets_one(P, Q, nb, sharp):
+    """Halves of a 15° or 57.5° corner are under the bound; the doublet split mends it.
+
+    (Before it: the sliver stayed at 0.131 against its bound 0.233, the hexagon at
+    0.481 against 0.497.)
+    """
+    bound = face_bound([P[:nb]])
+    assert corner_jacobians(P, Q).min() < bound
+    P2, Q2, h2 = improve_worst(P, Q, np.ones(len(P)), nb, bound)
+    assert corner_jacobians(P2, Q2).min() >= bound
+    assert np.array_equal(P2[:nb], P[:nb])
+    assert np.count_nonzero((Q2 == sharp).any(1)) == 1
+    assert len(h2) == len(P2)
+    # a conforming mesh: each interior edge in two quads, each boundary edge in one
+    e = np.sort(np.concatenate([Q2[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    _, uses = np.unique(e, axis=0, return_counts=True)
+    assert set(uses.tolist()) == {1, 2} and np.count_nonzero(uses == 1) == nb
+
+
+# as_nist_ctc_01 face 131: a strip 16.2 x 2 with 6 segments on one long side, 4 on the other
+_STRIP_P = np.array(
+    [[0.0, 2.0], [0.0, 0.0], [2.7281, 0.0], [5.4857, 0.0], [8.2335, 0.0], [10.9739, 0.0],
+     [13.7054, 0.0], [16.2064, 0.0], [16.2064, 2.0], [12.304, 2.0], [8.2055, 2.0],
+     [4.1021, 2.0], [8.9795, 1.064], [10.8798, 1.0297]]
+)  # fmt: skip
+_STRIP_Q = np.array(
+    [[10, 11, 2, 3], [3, 4, 12, 10], [11, 0, 1, 2], [13, 9, 10, 12], [12, 4, 5, 13],
+     [9, 13, 5, 6], [6, 7, 8, 9]]
+)  # fmt: skip
+
+
+def test_a_region_around_the_worst_quad_is_re_split_by_the_face_pipeline(monkeypatch):
+    """The strip stalls at 0.592 under swaps and smoothing; its middle re-split does not."""
+    import cadquad._worst as worst
+
+    P, Q, nb = _STRIP_P, _STRIP_Q, 12
+    P2, Q2, h2 = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    assert corner_jacobians(P2, Q2).min() >= 0.6
+    assert np.array_equal(P2[:nb], P[:nb]) and len(h2) == len(P2)
+    assert (np.bincount(Q2.ravel(), minlength=len(P2)) > 0).all()  # no node left out
+    e = np.sort(np.concatenate([Q2[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    _, uses = np.unique(e, axis=0, return_counts=True)
+    assert set(uses.tolist()) == {1, 2} and np.count_nonzero(uses == 1) == nb
+    monkeypatch.setattr(worst, "_RESPLIT_RINGS", 0)  # no region re-split
+    P3, Q3, _ = improve_worst(P, Q, np.ones(len(P)), nb, 0.6)
+    assert corner_jacobians(P3, Q3).min() < 0.6
+
+
+def test_a_region_s_loop_is_its_boundary_or_none():
+    from cadquad._worst import _region_loop
+
+    P, Q, nb = _grid(3)
+    loop = _region_loop(Q, np.arange(len(Q)))
+    assert loop is not None and set(loop.tolist()) == set(range(nb))
+    assert len(_region_loop(Q, np.array([0]))) == 4
+    ring = np.flatnonzero(~(np.abs(P[Q].mean(1) - 0.5) < 0.2).all(1))  # all but the middle
+    assert _region_loop(Q, ring) is None  # an annulus: two loops
