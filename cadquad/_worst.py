@@ -43,6 +43,7 @@ numpy (the reference).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import replace
 
 import numpy as np
@@ -531,7 +532,13 @@ def _resplit(P, quads, h, fixed, region, options):
     return P2[used], new_id[Q2], h2[used], f2[used], fresh
 
 
-_RESPLIT_DEPTH = [0]  # the pipeline's own worst pass on a region does not re-split in turn
+#: how deep this thread is in re-splits: the pipeline's own worst pass on a region
+#: does not re-split in turn (per thread: faces may be meshed by a thread pool)
+_RESPLIT_DEPTH = threading.local()
+
+
+def _resplit_depth() -> int:
+    return getattr(_RESPLIT_DEPTH, "n", 0)
 
 
 def _resplit_worst(best, bound, work, compiled):
@@ -554,7 +561,7 @@ def _resplit_worst(best, bound, work, compiled):
     )  # fmt: skip
     tries = [(r, plain) for r in range(1, _RESPLIT_RINGS + 1)]
     tries += [(r, replace(plain, worst_pass=True)) for r in range(1, _RESPLIT_RINGS + 1)][-1:]
-    _RESPLIT_DEPTH[0] += 1
+    _RESPLIT_DEPTH.n = _resplit_depth() + 1
     try:
         for _ in range(_RESPLIT_ROUNDS):
             worst, Pc, Qc, hc, fc = best
@@ -578,7 +585,7 @@ def _resplit_worst(best, bound, work, compiled):
             if best[0] >= bound:
                 break
     finally:
-        _RESPLIT_DEPTH[0] -= 1
+        _RESPLIT_DEPTH.n -= 1
     return best
 
 
@@ -605,7 +612,7 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
 
         kern = get_kernels()
     cap = _WORK_BASE + _WORK_PER_QUAD * len(quads)
-    work = _Work(cap * (_RESPLIT_INNER if _RESPLIT_DEPTH[0] else 1.0), kern)
+    work = _Work(cap * (_RESPLIT_INNER if _resplit_depth() else 1.0), kern)
     # candidates: the mesh as it is, with swaps near its bad quads, and with
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)
@@ -649,6 +656,6 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
             best = (wf, Pf, Qc, hc, fc)
     # last of all, the regions around the worst quad re-split by the face pipeline
     # (a budget of their own: the faces they mend have often spent the first)
-    if best[0] < bound and not _RESPLIT_DEPTH[0]:
+    if best[0] < bound and not _resplit_depth():
         best = _resplit_worst(best, bound, _Work(_RESPLIT_WORK, kern), compiled)
     return best[1], best[2], best[3]
