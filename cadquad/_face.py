@@ -17,6 +17,7 @@ import numpy as np
 
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, signed_area
+from ._kernels import get_kernels
 from ._lookahead import STEEP, _steep, count_anneal, steep_boundary
 from ._makeup import make_up
 from ._mapped import follows_size, try_mapped, try_submapped
@@ -295,9 +296,10 @@ def _annealed(loops, nb, size, opt, compiled, out):
     best, best_score = out, score0
     seen = [Q0]
     steps = int(ANNEAL_STEPS * min(1.0, len(Q0) / ANNEAL_FULL))
+    kernels = get_kernels() if compiled else None  # the same runs, compiled
     for seed in range(ANNEAL_SEEDS):
         t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
-        Q = count_anneal(P0, Q0, fixed0, cheap, steps, seed, t0=t0)
+        Q = count_anneal(P0, Q0, fixed0, cheap, steps, seed, t0=t0, kernels=kernels)
         if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
             continue
         seen.append(Q)

@@ -63,6 +63,7 @@ _PUBLIC = (
     "shepard_charges",
     "locate_linear",
     "minmax_sweep",
+    "count_anneal",
 )
 
 

@@ -1,6 +1,8 @@
-"""numba transcriptions of the hot loops: splitter, smoother, glide, look-ahead (``_kernels``)."""
+"""numba transcriptions of the hot loops: splitter, smoother, glide, look-ahead, anneal."""
 
 from __future__ import annotations
+
+import math
 
 import numba as nb
 import numpy as np
@@ -2417,3 +2419,290 @@ def minmax_sweep(P, nodes, stars, pad, at, step0, tau, dirs, halvings, tries, ga
                 moved = True
             step *= 0.5
     return moved
+
+
+@nb.njit(cache=True)
+def _py_hypot(a, b, v312):
+    """CPython's ``math.hypot(a, b)`` to the last bit (``vector_norm`` in ``mathmodule.c``).
+
+    numba's ``math.hypot`` is C's, which differs in about one case in 200.
+    ``v312``: the algorithm of CPython 3.12 and later (an exact product, two
+    fractional sums); otherwise that of 3.10 and 3.11 (Veltkamp-Dekker squares,
+    three fractional sums). The exact product's error term is Dekker's, which
+    equals CPython's ``fma(x, y, -x * y)``.
+    """
+    x0 = abs(a)
+    x1 = abs(b)
+    mx = x1 if x1 > x0 else x0
+    if np.isinf(mx):
+        return mx
+    if np.isnan(x0) or np.isnan(x1):
+        return np.nan
+    if mx == 0.0:
+        return mx
+    e = math.frexp(mx)[1]
+    if e < -1023:  # subnormal: as CPython, by division (never met on a mesh)
+        if v312:
+            return 2.2250738585072014e-308 * _py_hypot(
+                x0 / 2.2250738585072014e-308, x1 / 2.2250738585072014e-308, v312
+            )
+        csum = 1.0
+        frac = 0.0
+        for i in range(2):
+            x = (x0 if i == 0 else x1) / mx
+            x = x * x
+            old = csum
+            csum += x
+            frac += (old - csum) + x
+        return mx * math.sqrt(csum - 1.0 + frac)
+    scale = math.ldexp(1.0, -e)
+    csum = 1.0
+    frac1 = 0.0
+    frac2 = 0.0
+    frac3 = 0.0
+    if v312:
+        for i in range(2):
+            x = (x0 if i == 0 else x1) * scale
+            hi, lo = _two_product(x, x)
+            s = csum + hi
+            frac2 += (csum - s) + hi
+            csum = s
+            frac1 += lo
+        h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+        hi, lo = _two_product(-h, h)
+        s = csum + hi
+        frac2 += (csum - s) + hi
+        csum = s
+        frac1 += lo
+        x = csum - 1.0 + (frac1 + frac2)
+        h += x / (2.0 * h)
+        return h / scale
+    for i in range(2):
+        x = (x0 if i == 0 else x1) * scale
+        t = x * 134217729.0
+        hi = t - (t - x)
+        lo = x - hi
+        x = hi * hi
+        old = csum
+        csum += x
+        frac1 += (old - csum) + x
+        x = 2.0 * hi * lo
+        old = csum
+        csum += x
+        frac2 += (old - csum) + x
+        frac3 += lo * lo
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2 + frac3))
+    t = h * 134217729.0
+    hi = t - (t - h)
+    lo = h - hi
+    x = -hi * hi
+    old = csum
+    csum += x
+    frac1 += (old - csum) + x
+    x = -2.0 * hi * lo
+    old = csum
+    csum += x
+    frac2 += (old - csum) + x
+    x = -lo * lo
+    old = csum
+    csum += x
+    frac3 += (old - csum) + x
+    x = csum - 1.0 + (frac1 + frac2 + frac3)
+    return (h + x / (2.0 * h)) / scale
+
+
+@nb.njit(cache=True)
+def _two_product(x, y):
+    """``(x * y, fma(x, y, -x * y))`` without an fma: Dekker's exact product."""
+    z = x * y
+    t = x * 134217729.0
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    return z, xl * yl - (((z - xh * yh) - xl * yh) - xh * yl)
+
+
+@nb.njit(cache=True)
+def _a_cost(fx, ch, v, x):
+    """Reference: ``cost`` in ``_lookahead.count_anneal``."""
+    if fx[v]:
+        return 0.25 if (x == 1 and ch[v]) else float(x * x)
+    return 1.0 if x != 0 else 0.0
+
+
+@nb.njit(cache=True)
+def _a_corners_ok(xy, fx, q0, q1, q2, q3, cg, v312):
+    """Reference: ``fixed_corners_ok`` in ``_lookahead.count_anneal``."""
+    q = (q0, q1, q2, q3)
+    for i in range(4):
+        if not fx[q[i]]:
+            continue
+        p = q[(i + 3) % 4]
+        n = q[(i + 1) % 4]
+        x0 = xy[q[i], 0]
+        y0 = xy[q[i], 1]
+        ax = xy[n, 0] - x0
+        ay = xy[n, 1] - y0
+        bx = xy[p, 0] - x0
+        by = xy[p, 1] - y0
+        cross = ax * by - ay * bx
+        dot = ax * bx + ay * by
+        norm = _py_hypot(ax, ay, v312) * _py_hypot(bx, by, v312)
+        if norm == 0 or cross <= 0 or dot > cg * norm or dot < -cg * norm:
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _a_inc_add(inc, cnt, v, k):
+    """Append quad ``k`` to node ``v``'s incidence, growing the table if full."""
+    if cnt[v] == inc.shape[1]:
+        big = np.empty((inc.shape[0], 2 * inc.shape[1]), dtype=np.int64)
+        big[:, : inc.shape[1]] = inc
+        inc = big
+    inc[v, cnt[v]] = k
+    cnt[v] += 1
+    return inc
+
+
+@nb.njit(cache=True)
+def _a_inc_remove(inc, cnt, v, k):
+    for j in range(cnt[v]):
+        if inc[v, j] == k:
+            cnt[v] -= 1
+            inc[v, j] = inc[v, cnt[v]]
+            return
+
+
+@nb.njit(cache=True)
+def _a_edge(Q, inc, cnt, a, b, k):
+    """(number of quads with the edge ``a b``, the one of them not ``k``): the reference's ``em``.
+
+    An edge's quads are those at one end holding the other end next to it.
+    """
+    n = 0
+    other = -1
+    for j in range(cnt[a]):
+        kk = inc[a, j]
+        for i in range(4):
+            if Q[kk, i] == a:
+                if Q[kk, (i + 1) % 4] == b or Q[kk, (i + 3) % 4] == b:
+                    n += 1
+                    if kk != k:
+                        other = kk
+                break
+    return n, other
+
+
+@nb.njit(cache=True)
+def count_anneal(xy, quads, fx, ch, ideal, pick, luck, cg, v312):
+    """Reference: ``_lookahead.count_anneal``'s loop; returns the best quads.
+
+    The reference's edge map (edge -> its quads) is node-to-quad incidence
+    here: an edge's quads are those at one end holding the other end next to
+    it, so its count and its other quad are the map's. ``pick`` and ``luck``
+    are the reference's draws; the norms are Python's ``math.hypot``
+    (``_py_hypot``), so the corner guards judge alike.
+    """
+    N = xy.shape[0]
+    nq = quads.shape[0]
+    Q = quads.copy()
+    val = np.zeros(N, dtype=np.int64)
+    for k in range(nq):
+        for i in range(4):
+            val[Q[k, i]] += 1
+    width = 8
+    for v in range(N):
+        if val[v] + 8 > width:
+            width = val[v] + 8
+    inc = np.empty((N, width), dtype=np.int64)
+    cnt = np.zeros(N, dtype=np.int64)
+    for k in range(nq):
+        for i in range(4):
+            inc = _a_inc_add(inc, cnt, Q[k, i], k)
+    cur = 0.0
+    for v in range(N):
+        if val[v]:
+            cur += _a_cost(fx, ch, v, val[v] - ideal[v])
+    down = np.empty(N)
+    up = np.empty(N)
+    for v in range(N):
+        x = val[v] - ideal[v]
+        down[v] = _a_cost(fx, ch, v, x - 1) - _a_cost(fx, ch, v, x)
+        up[v] = _a_cost(fx, ch, v, x + 1) - _a_cost(fx, ch, v, x)
+    best = cur
+    best_q = Q.copy()
+    hexa = np.empty(6, dtype=np.int64)
+    u = np.empty(6, dtype=np.int64)
+    r2 = np.empty(4, dtype=np.int64)
+    for step in range(pick.shape[0]):
+        r = pick[step]
+        k = r // 8
+        i = (r % 8) // 2
+        s = 1 + r % 2
+        a = Q[k, i]
+        b = Q[k, (i + 1) % 4]
+        n_on, k2 = _a_edge(Q, inc, cnt, a, b, k)
+        if n_on != 2:
+            continue
+        j = 0
+        while Q[k2, j] != b:
+            j += 1
+        for t in range(4):
+            r2[t] = Q[k2, (j + t) % 4]  # b, a, e, f
+        if r2[1] != a:
+            continue
+        c1 = Q[k, (i + 2) % 4]
+        d1 = Q[k, (i + 3) % 4]
+        e = r2[2]
+        f = r2[3]
+        if c1 == e or c1 == f or d1 == e or d1 == f:
+            continue
+        if (not fx[a] and val[a] <= 3) or (not fx[b] and val[b] <= 3):
+            continue
+        if val[a] <= 1 or val[b] <= 1:
+            continue
+        hexa[0] = b
+        hexa[1] = c1
+        hexa[2] = d1
+        hexa[3] = a
+        hexa[4] = e
+        hexa[5] = f
+        c = hexa[s]
+        d = hexa[s + 3]
+        if (not fx[c] and val[c] >= 6) or (not fx[d] and val[d] >= 6):
+            continue
+        delta = down[a] + down[b] + up[c] + up[d]
+        if delta > 0 and delta >= luck[step]:
+            continue
+        for t in range(6):
+            u[t] = hexa[(s + t) % 6]
+        if not (
+            _a_corners_ok(xy, fx, u[0], u[1], u[2], u[3], cg, v312)
+            and _a_corners_ok(xy, fx, u[3], u[4], u[5], u[0], cg, v312)
+        ):
+            continue
+        for t in range(4):
+            _a_inc_remove(inc, cnt, Q[k, t], k)
+            _a_inc_remove(inc, cnt, Q[k2, t], k2)
+        for t in range(4):
+            Q[k, t] = u[t]
+            Q[k2, t] = u[(t + 3) % 6]
+        for t in range(4):
+            inc = _a_inc_add(inc, cnt, Q[k, t], k)
+            inc = _a_inc_add(inc, cnt, Q[k2, t], k2)
+        val[a] -= 1
+        val[b] -= 1
+        val[c] += 1
+        val[d] += 1
+        for w in (a, b, c, d):
+            x = val[w] - ideal[w]
+            down[w] = _a_cost(fx, ch, w, x - 1) - _a_cost(fx, ch, w, x)
+            up[w] = _a_cost(fx, ch, w, x + 1) - _a_cost(fx, ch, w, x)
+        cur += delta
+        if cur < best - 1e-9:
+            best = cur
+            best_q[:] = Q
+    return best_q

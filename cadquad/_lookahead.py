@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import collections
 import math
+import sys
 
 import numpy as np
 
@@ -503,6 +504,21 @@ def steep_boundary(loops, size) -> bool:
     return False
 
 
+def _anneal_draws(nq, steps, seed, t0, t1):
+    """The draws of :func:`count_anneal`: ``(pick, luck)``, both ``(steps,)`` arrays.
+
+    ``pick``: the quad, side and direction of each step's swap (``8 k + 2 i + s - 1``);
+    ``luck``: the cost ``Δ > 0`` below which a step is taken.
+    """
+    draw = np.random.default_rng(seed)
+    pick = draw.integers(0, 8 * nq, size=steps)  # quad, side and direction
+    # a step that costs Δ > 0 is taken if u < exp(-Δ / T), u uniform in [0, 1):
+    # if Δ < -T ln u, with T falling geometrically from t0 to t1
+    temps = t0 * (t1 / t0) ** (np.arange(1, steps + 1) / max(steps, 1))
+    luck = -temps * np.log(np.maximum(draw.random(steps), 1e-300))
+    return pick.astype(np.int64), luck
+
+
 def count_anneal(
     P,
     quads,
@@ -513,6 +529,7 @@ def count_anneal(
     t0: float = 0.3,
     t1: float = 0.02,
     guard: float = _GUARD,
+    kernels=None,
 ):
     """Simulated annealing of the edge swaps under the regularity count; returns quads.
 
@@ -533,9 +550,27 @@ def count_anneal(
     places the free nodes afterwards). Topology only: ``P`` is not changed,
     and the quads keep their number. ``seed`` seeds the moves and the draws
     (numpy's default generator), so the result is deterministic.
+    ``kernels``: the compiled kernels (``_kernels.get_kernels()``), whose
+    ``count_anneal`` runs the same loop on the same draws, or ``None`` for
+    this reference. A quad with a repeated node is left to the reference.
     """
     quads = np.asarray(quads, dtype=np.int64)
     fixed = np.asarray(fixed, dtype=bool)
+    pick, luck = _anneal_draws(len(quads), steps, seed, t0, t1)
+    if kernels is not None:
+        s = np.sort(quads, axis=1)
+        if not (s[:, 1:] == s[:, :-1]).any():
+            return kernels.count_anneal(
+                np.ascontiguousarray(P[:, :2], dtype=np.float64),
+                np.ascontiguousarray(quads),
+                fixed,
+                np.asarray(cheap, dtype=bool),
+                ideal_valence(P, quads, fixed),
+                pick,
+                luck,
+                math.cos(guard),
+                sys.version_info >= (3, 12),  # math.hypot's algorithm, which the kernel follows
+            )
     ideal = ideal_valence(P, quads, fixed).tolist()
     fx, ch = fixed.tolist(), np.asarray(cheap, dtype=bool).tolist()
     xy = P.tolist()
@@ -571,13 +606,7 @@ def count_anneal(
     down = [cost(v, val[v] - 1 - ideal[v]) - cost(v, val[v] - ideal[v]) for v in range(len(val))]
     up = [cost(v, val[v] + 1 - ideal[v]) - cost(v, val[v] - ideal[v]) for v in range(len(val))]
     best, best_q = cur, [q[:] for q in Q]
-    nq = len(Q)
-    draw = np.random.default_rng(seed)
-    pick = draw.integers(0, 8 * nq, size=steps).tolist()  # quad, side and direction
-    # a step that costs Δ > 0 is taken if u < exp(-Δ / T), u uniform in [0, 1):
-    # if Δ < -T ln u, with T falling geometrically from t0 to t1
-    temps = t0 * (t1 / t0) ** (np.arange(1, steps + 1) / max(steps, 1))
-    luck = (-temps * np.log(np.maximum(draw.random(steps), 1e-300))).tolist()
+    pick, luck = pick.tolist(), luck.tolist()
     for step in range(steps):
         r = pick[step]
         k, i, s = r // 8, (r % 8) // 2, 1 + r % 2

@@ -6,11 +6,11 @@ the real pipeline, so every kernel is compiled with the argument types the
 pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
-calls directly), the size fields' kernels and the worst pass's pattern
-search. While it runs, a lock file in the temporary directory holds its pid,
-so a second run of cadquad waits for it instead of compiling again. It runs
-at a lower priority (``nice``), so the run that started it keeps the CPU it
-needs.
+calls directly), the size fields' kernels, the worst pass's pattern search
+and the regularity anneal. While it runs, a lock file in the temporary
+directory holds its pid, so a second run of cadquad waits for it instead of
+compiling again. It runs at a lower priority (``nice``), so the run that
+started it keeps the CPU it needs.
 """
 
 from __future__ import annotations
@@ -52,6 +52,12 @@ def warm_up() -> None:
     P = P[order]
     P[8] = [0.1, 0.12]
     improve_worst(P, np.argsort(order)[quads], np.full(9, 0.5), 8, 0.6, compiled=True)
+    # the regularity anneal (``count_anneal``): a few swaps on the same grid
+    from ._kernels import get_kernels
+    from ._lookahead import count_anneal
+
+    fixed = np.arange(9) < 8
+    count_anneal(P, np.argsort(order)[quads], fixed, fixed, 50, 0, kernels=get_kernels())
 
 
 #: niceness of the warm-up: it yields the CPU to the run that started it

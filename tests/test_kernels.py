@@ -349,3 +349,108 @@ def test_background_mesh_kernel_matches_reference(monkeypatch):
     q = np.concatenate([rng.uniform(-0.5, 2.5, (4000, 2)), P, P[m.quads].mean(1)])
     ref, fast = _field_both_ways(monkeypatch, bg, q)
     np.testing.assert_array_equal(ref, fast)
+
+
+def _pre_anneal(monkeypatch, geometry, size):
+    """The arguments ``_face._annealed`` passes to ``count_anneal`` (its first run) on a face."""
+    import cadquad
+    import cadquad._face as face
+
+    calls = []
+
+    def spy(P, Q, fixed, cheap, steps, seed, **kw):
+        calls.append((P.copy(), Q.copy(), fixed.copy(), cheap.copy(), steps))
+        return Q  # as if the run found nothing: the face goes on unannealed
+
+    monkeypatch.setattr(face, "count_anneal", spy)
+    cadquad.mesh(geometry, size=size, compiled=True)  # the kernels' mesh is the reference's
+    monkeypatch.undo()
+    assert calls, "the face was not annealed"
+    return calls[0]
+
+
+def _random_graded_face(seed):
+    """A made-up mesh of a random graded box with a hole, its boundary fixed, some of it cheap."""
+    from shapely.geometry import Point, box
+
+    import cadquad
+
+    rng = np.random.default_rng(seed)
+    w, hgt = 1.0, rng.uniform(0.3, 0.6)
+    geom = box(0, 0, w, hgt).difference(
+        Point(rng.uniform(0.3, 0.7), hgt / 2).buffer(rng.uniform(0.05, 0.1))
+    )
+    h0, rate = rng.uniform(0.025, 0.04), rng.uniform(0.15, 0.3)
+    m = cadquad.mesh(geom, size=lambda p: h0 + rate * np.asarray(p)[:, 1], anneal=False)
+    P, Q = np.asarray(m.points)[:, :2], m.quads
+    val = np.bincount(Q.ravel(), minlength=len(P))
+    e = np.sort(np.concatenate([Q[:, [k, (k + 1) % 4]] for k in range(4)]), axis=1)
+    edges, counts = np.unique(e, axis=0, return_counts=True)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[edges[counts == 1].ravel()] = True
+    cheap = fixed & (val == 2) & (rng.random(len(P)) < 0.5)
+    return P, Q, fixed, cheap, 20000
+
+
+@pytest.mark.parametrize("case", ["strip_03", "strip_04", "random_0", "random_1"])
+def test_count_anneal_kernel_matches_reference(case, monkeypatch):
+    """Same swaps taken, same best quads: the strips' pre-anneal meshes and random graded faces."""
+    from shapely.geometry import box
+
+    from cadquad._lookahead import count_anneal
+
+    if case.startswith("strip"):
+        height, h0, rate = {"strip_03": (0.3, 0.03, 0.3), "strip_04": (0.4, 0.04, 0.2)}[case]
+        size = lambda p: h0 + rate * np.asarray(p)[:, 1]  # noqa: E731
+        P, Q, fixed, cheap, steps = _pre_anneal(monkeypatch, box(0, 0, 1, height), size)
+    else:
+        P, Q, fixed, cheap, steps = _random_graded_face(int(case[-1]))
+    changed = 0
+    for seed in range(3):
+        for t0 in (0.3, 1.0):
+            ref = count_anneal(P, Q, fixed, cheap, steps, seed, t0=t0)
+            fast = count_anneal(P, Q, fixed, cheap, steps, seed, t0=t0, kernels=get_kernels())
+            np.testing.assert_array_equal(ref, fast)
+            changed += not np.array_equal(ref, Q)
+    assert changed >= 3  # most runs found a cheaper mesh: the loop was exercised
+
+
+def test_py_hypot_is_pythons():
+    """The kernel's corner guard takes Python's ``math.hypot`` to the bit (C's differs)."""
+    import math
+    import sys
+
+    from cadquad._kernels_nb import _py_hypot
+
+    rng = np.random.default_rng(3)
+    n = 20000
+    a = np.concatenate([rng.normal(size=n), np.round(rng.random(n) * 100) / 100, [0.3, 0.0]])
+    b = np.concatenate([rng.normal(size=n) * rng.random(n), np.round(rng.random(n) * 100) / 100])
+    b = np.concatenate([b, [0.72, 0.0]])  # hypot(0.3, 0.72): a tie, 0.78 in Python
+    v312 = sys.version_info >= (3, 12)
+    got = [_py_hypot(x, y, v312) for x, y in zip(a.tolist(), b.tolist())]
+    assert got == [math.hypot(x, y) for x, y in zip(a.tolist(), b.tolist())]
+
+
+def test_anneal_dispatch_uses_the_kernel(monkeypatch):
+    """With numba, ``mesh(compiled=True)`` anneals through ``_kernels_nb.count_anneal``."""
+    from shapely.geometry import box
+
+    import cadquad
+    import cadquad._kernels_nb as knb
+
+    calls = []
+    kernel = knb.count_anneal
+
+    def counted(*args):
+        calls.append(args[1].shape)
+        return kernel(*args)
+
+    monkeypatch.setattr(knb, "count_anneal", counted)
+    size = lambda p: 0.04 + 0.2 * np.asarray(p)[:, 1]  # noqa: E731
+    m = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=True)
+    assert len(calls) == cadquad._face.ANNEAL_SEEDS
+    monkeypatch.undo()
+    ref = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=False)
+    np.testing.assert_array_equal(m.quads, ref.quads)
+    np.testing.assert_array_equal(m.points, ref.points)
