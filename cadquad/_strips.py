@@ -19,7 +19,7 @@ floor plan). Here:
 
 Walls that meet in T-junctions split one side or both into several edges:
 
-* :func:`strip_chains` finds, per planar face, an edge that faces a chain of
+* :func:`strip_chains` finds, per face, an edge that faces a chain of
   two or more edges (one side one edge, the other split where the cross
   walls come in); its count is the chain's counts summed, plus a segment per
   gap (a cross wall's mouth) and per L-corner square (:func:`chain_steps`),
@@ -58,10 +58,13 @@ COVER = 0.6
 PARALLEL = 0.9
 #: ... and stick out beyond it by at most this times the size (an L-corner: the wall's width)
 OVERHANG = 1.5
-#: ... with sizes along both within this ratio (a graded strip keeps its own placement)
+#: ... with sizes along both within this ratio (a graded strip keeps its own placement;
+#: a chain's edge, the sizes across from each other: a screw's flank graded at its end)
 GRADED = 1.5
-#: ... and ideal segment counts within this ratio (one count must suit both)
-COUNTS = 1.15
+#: ... and ideal segment counts within this ratio (one count must suit both: their
+#: geometric mean is within ``sqrt(COUNTS)``, 12 %, of each; staggered nodes across a
+#: strip narrower than the size shear its quads far more than that)
+COUNTS = 1.25
 #: an edge running on beyond its partner's end by this times the size gets a segment there
 CORNER = 0.25
 #: a projected node closer than this fraction of the mean segment to another node or an
@@ -112,6 +115,19 @@ def _cover(pa, ha, pb, length):
     return cover if (1.0 - cover) * length <= OVERHANG * float(ha.max()) else 0.0
 
 
+def _graded(ta, tb, both=True) -> float:
+    """The largest ratio of the sizes at the samples of one edge and at their feet on the
+    other (``ta``, ``tb``: samples and sizes, :func:`_thinned`), both ways or, not
+    ``both``, at ``ta``'s samples only (a chain's edge along the long one)."""
+    worst = 1.0
+    for (pa, ha), (pb, hb) in ((ta, tb), (tb, ta))[: 2 if both else 1]:
+        _, j, t, _ = _feet(pa, pb)
+        k = np.minimum(j + 1, len(hb) - 1)
+        across = hb[j] + t * (hb[k] - hb[j])
+        worst = max(worst, float(np.max(np.maximum(ha / across, across / ha))))
+    return worst
+
+
 def _face_polygon(model, face):
     """A planar face in its plane frame, from its edges' samples (for the inside test)."""
     import shapely
@@ -147,7 +163,9 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
     shared vertex) pair when each lies within the size (at its samples) of
     the other, nearly parallel, along at least :data:`COVER` of its length
     and all of it but :data:`OVERHANG` sizes; the sizes along both within
-    :data:`GRADED` of each other (a graded strip is left alone); their ideal
+    :data:`GRADED` of each other (a graded strip is left alone: matched
+    across, the tea cup's fillets graded 32 to 1 along took 8 times as
+    long to mesh); their ideal
     counts within :data:`COUNTS` (and two or more); and, on a planar face,
     the face between them. Each edge pairs with at most one edge per face
     (the best covered first).
@@ -288,17 +306,17 @@ def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
     size, nearly parallel, :data:`COVER` of it and all but :data:`OVERHANG` sizes), the
     long edge along the chain (its gaps included) likewise; the chain's edges follow one
     another along it without overlap, each gap (a cross wall's mouth) either a shared
-    vertex or :data:`CHAIN_GAP` sizes wide; sizes within :data:`GRADED`; on a planar face,
-    the face between them. The long edge is in no pair and no other chain; the chain's
-    edges head no chain and belong to no other.
+    vertex or :data:`CHAIN_GAP` sizes wide; sizes across within :data:`GRADED`; on a planar
+    face, the face between them (on a curved one, each edge's tangent at its middle along
+    the long edge, not its chord: a screw's thread flank, a helix along a helix). The long
+    edge is in no pair and no other chain; the chain's edges head no chain and belong to
+    no other.
     """
     paired = {e for p in pairs for e in p}
     heads: set[int] = set()
     members: set[int] = set()
     chains = []
     for face in faces:
-        if face.smap is not None:
-            continue  # planar faces only (a screw's helix lies along its next turn)
         uses = [e for w in face.wires for e, _ in w]
         eids = sorted(e for e in set(uses) if uses.count(e) == 1)
         edges = {e: model.edges[e] for e in eids}
@@ -307,7 +325,6 @@ def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
             continue
         thin = {e: _thinned(edges[e]) for e in eids}
         pad = {e: float(edges[e].h.max()) for e in eids}
-        low = {e: float(edges[e].h.min()) for e in eids}
         box = {e: (thin[e][0].min(0) - pad[e], thin[e][0].max(0) + pad[e]) for e in eids}
         poly = None
         for a in sorted(eids, key=lambda e: (-edges[e].length, e)):
@@ -325,13 +342,18 @@ def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
                     continue
                 if (box[a][0] > box[b][1]).any() or (box[b][0] > box[a][1]).any():
                     continue
-                if max(pad[a], pad[b]) > GRADED * min(low[a], low[b]):
-                    continue
                 if _cover(*thin[b], thin[a][0], eb.length) < COVER:
                     continue
-                # along the edge end to end (not a corner beside its end)
-                chord = eb.samples[-1] - eb.samples[0]
-                _, tang, _ = _nearest(eb.samples[[len(eb.s) // 2]], ea.samples)
+                if _graded(thin[b], thin[a], both=False) > GRADED:
+                    continue
+                # along the edge end to end (not a corner beside its end): on a curved
+                # face, its tangent at its middle (a helix's chord runs along the axis)
+                mid = len(eb.s) // 2
+                if face.smap is None or len(eb.s) < 3:
+                    chord = eb.samples[-1] - eb.samples[0]
+                else:
+                    chord = eb.samples[mid + 1] - eb.samples[mid - 1]
+                _, tang, _ = _nearest(eb.samples[[mid]], ea.samples)
                 if abs(float(tang[0] @ chord)) < PARALLEL * float(np.linalg.norm(chord)):
                     continue
                 near.append(b)
@@ -359,9 +381,10 @@ def strip_chains(model, faces, pairs) -> list[tuple[int, tuple[int, ...]]]:
             chain = np.concatenate([thin[b][0][:: -1 if ends[b][0] else 1] for b in near])
             if _cover(*thin[a], chain, ea.length) < COVER:
                 continue
-            poly = _face_polygon(model, face) if poly is None else poly
-            if not all(_inside(model, face, poly, thin[b][0], thin[a][0]) for b in near):
-                continue
+            if face.smap is None:
+                poly = _face_polygon(model, face) if poly is None else poly
+                if not all(_inside(model, face, poly, thin[b][0], thin[a][0]) for b in near):
+                    continue
             chains.append((a, tuple(near), _turns(model, face, ea, edges[near[0]])))
             heads.add(a)
             members |= set(near)
@@ -466,10 +489,14 @@ def cornered_lengths(edge, along) -> np.ndarray | None:
     :func:`overhang_steps` counts it); None when it runs on beyond neither."""
     from ._boundary import place_by_size
 
-    _, _, s = _nearest(along.samples[[0, -1]], edge.samples, edge.s)
+    d, _, s = _nearest(along.samples[[0, -1]], edge.samples, edge.s)
     h = 0.5 * (float(edge.h.mean()) + float(along.h.mean()))
     length = float(edge.s[-1])
-    lo, hi = float(s.min()), float(s.max())
+    # a vertex of ``along`` far from the edge (its other end, beyond the rest of the
+    # chain) is across from none of its points (a helix's foot could be anywhere)
+    s = s[d <= OVERHANG * h]
+    lo = float(min(s[s < 0.5 * length], default=0.0))
+    hi = float(max(s[s >= 0.5 * length], default=length))
     lo = lo if lo >= CORNER * h else 0.0
     hi = hi if length - hi >= CORNER * h else length
     m = edge.n - (lo > 0) - (hi < length)

@@ -125,3 +125,37 @@ def test_walls_meeting_in_t_junctions_are_matched(stub):
         assert _across_unmatched(mesh, fid, WALL) == [], fid
         # each side placed by its own length: SJ 0.567 (one side split), 0.441 (both)
         assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
+
+
+def _sector(r, R, a0, a1, width, rise):
+    # an annular sector r..R of a ring ``width`` high, revolved from a0 to a1 degrees, its
+    # top rising by ``rise`` from the outer radius to the inner (a cone; 0: flat)
+    prof = cq.Workplane("XZ").polyline([(r, 0), (R, 0), (R, width), (r, width + rise)]).close()
+    return prof.revolve(a1 - a0, (0, 0, 0), (0, 1, 0)).rotate((0, 0, 0), (0, 0, 1), a0)
+
+
+def test_strip_on_a_cylinder_facing_a_chain_is_matched():
+    # a ring 0.4 h high (its outer cylinder face is a strip), flat on top up to 150 degrees
+    # and a cone beyond: the strip's top side is two arcs meeting where the cone starts,
+    # its bottom one arc (a chain on a curved face, as a screw's thread flank)
+    R = 5.0
+    shape = _sector(3.0, R, 0, 150, WALL, 0.0).union(_sector(3.0, R, 150, 200, WALL, 0.5))
+    mesh = cadquad.mesh(shape, size=H)
+    outer = [
+        f
+        for f, fm in mesh.faces.items()
+        if np.allclose(np.linalg.norm(mesh.points[fm.nodes][:, :2], axis=1), R, atol=1e-6)
+    ]
+    assert len(outer) == 1
+    fid = outer[0]
+    pts = mesh.points[mesh.faces[fid].nodes]
+    ang = {}
+    for z in (0.0, WALL):
+        on = pts[np.abs(pts[:, 2] - z) < 1e-6]
+        ang[z] = np.sort(np.arctan2(on[:, 1], on[:, 0]))
+    # one count on both sides (the top's two arcs summed), every node across from one
+    assert len(ang[0.0]) == len(ang[WALL]) > 10
+    spacing = np.diff(ang[0.0]).mean()
+    assert np.abs(ang[0.0] - ang[WALL]).max() < 0.05 * spacing
+    # each side counted and placed by its own length: SJ 0.636
+    assert cadquad.quality(mesh, face_id=fid).sj_min > 0.9
