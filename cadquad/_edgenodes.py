@@ -380,7 +380,9 @@ class Discretization:
 
     def place(self, n, eids, on_error=None):
         """Nodes of ``eids`` for the counts ``n``; ``on_error(eid, exc)``, if given, takes
-        an edge the kernel could not place nodes on (``errors="skip"``), instead of raising."""
+        an edge the kernel could not place nodes on (``errors="skip"``), instead of raising.
+        The first placement ends with :meth:`split_kites`."""
+        first = self.n is None
         self.n = np.asarray(n, dtype=np.int64)
         if self.strips is not None:
             eids = self.strips.ordered(eids)
@@ -404,6 +406,95 @@ class Discretization:
             ).astype(np.int64)
             self.points.append(edge.points[1:-1])
         self._array = None
+        if first:
+            self.split_kites(on_error)
+
+    def split_kites(self, on_error=None) -> list[int]:
+        """Two more segments on the edge that lets two quads split a corner one quad cannot hold.
+
+        A wire of four nodes is one quad (or its pillow), whose corner at a node
+        of angle ``θ`` has the scaled Jacobian ``sin θ``; past 90° the worst pass
+        cannot split it (it moves no boundary node), so a corner with ``sin θ``
+        under the face's bound ``min(0.6, 0.9 sin θ_min)``
+        (:func:`cadquad._worst.face_bound`: past ``180° - asin 0.6 = 143.1°``) is out
+        of reach with these nodes: the half cones of as_nist_ctc_01, a 154° sector
+        whose arc has two segments, SJ 0.434. Two quads split the corner if the
+        loop has six nodes, the corner's node and the one opposite it on both;
+        each edge of the wire is tried with two more segments (which keeps every
+        face's parity), judged by the worst corner of those two quads, and the
+        best is kept if it beats the one quad (the cone's arc: 0.624). Edges tied
+        across strips are left alone. Returns the edges re-placed.
+        """
+        from ._geom2d import corner_jacobians
+        from ._mapped import interior_angles
+        from ._worst import face_bound
+
+        edges = self.model.edges
+        tied = set()
+        if self.strips is not None:
+            st = self.strips
+            tied = {*st.order, *st.chains, *st.band_of, *st.corner}
+            tied |= {e for c in st.chains.values() for e in c}
+        more: set[int] = set()
+        for face in self.model.faces.values():
+            wire = [e for e, _ in face.wires[0]] if len(face.wires) == 1 else []
+            if not wire or any(edges[e].nodes is None for e in wire):
+                continue
+            if sum(edges[e].n for e in wire) != 4:
+                continue
+            uv = self._loop_uv(face)[1]
+            theta = interior_angles(uv)
+            k = int(np.argmax(theta))
+            if np.sin(theta[k]) >= face_bound([uv]) - 1e-9:
+                continue
+            best, pick = float(np.sin(theta[k])), None
+            for e in sorted(set(wire) - tied - more):
+                try:
+                    uv6 = self._loop_uv(face, e, edges[e].n + 2)[1]
+                except CADError:  # the kernel could not place them: not a candidate
+                    continue
+                if len(uv6) != 6:  # a seam, used twice
+                    continue
+                j = int(np.argmax(interior_angles(uv6)))  # the corner, or what is left of it
+                quads = (j + np.array([[0, 1, 2, 3], [0, 3, 4, 5]])) % 6
+                sj = float(corner_jacobians(uv6, quads).min())
+                if sj > best + 1e-9:
+                    best, pick = sj, e
+            if pick is not None:
+                more.add(pick)
+        if not more:
+            return []
+        n = self.n.copy()
+        for e in more:
+            n[self.col[e]] += 2
+            self.mins[e] = max(self.mins[e], int(n[self.col[e]]))
+            if self.strips is not None and self.strips.last is not None:
+                self.strips.last[self.strips.group[self.col[e]]] += 2  # its own unknown
+        self.place(n, sorted(more), on_error)
+        return sorted(more)
+
+    def _loop_uv(self, face, eid=None, count=None):
+        """The node ids and face-frame ``(x, y)`` (counter-clockwise) of a one-wire face;
+        with ``eid`` given, as if that edge had ``count`` segments (ids past the nodes')."""
+        from ._brepface import face_loops, orient_loops
+
+        points = self.point_array()
+        edge = None if eid is None else self.model.edges[eid]
+        saved = None if edge is None else (edge.n, edge.nodes, edge.params, edge.points)
+        try:
+            if edge is not None:
+                edge.n = count
+                place_edge(self.model, edge, self.curves[eid])
+                start = len(points)
+                edge.nodes = np.concatenate(
+                    [saved[1][:1], np.arange(start, start + count - 1), saved[1][-1:]]
+                ).astype(np.int64)
+                points = np.concatenate([points, edge.points[1:-1]])
+            ids, _, _, uv = orient_loops(self.model, face, face_loops(self.model, face), points)[0]
+        finally:
+            if edge is not None:
+                edge.n, edge.nodes, edge.params, edge.points = saved
+        return np.asarray(ids), np.asarray(uv, dtype=np.float64)
 
     def _matched(self, edge):
         """Arc lengths of ``edge``'s nodes across a strip from its partner's, or None."""
