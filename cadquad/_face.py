@@ -309,6 +309,8 @@ def _annealed(loops, nb, size, opt, compiled, out):
             P, Q, h = _smoothed(P0.copy(), Q, h0.copy(), fixed0, size, opt, compiled)
         except MeshingError:
             continue
+        if _regularity(P, Q, h, nb)[:2] >= best_score[:2]:
+            continue  # nor does the worst pass, which costs more than the rest: not run for it
         worst = float(corner_jacobians(P, Q).min())
         if opt.worst_pass and worst < bound:
             P, Q, h = improve_worst(P, Q, h, nb, bound, compiled=compiled)
