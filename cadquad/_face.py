@@ -303,13 +303,13 @@ def _annealed(loops, nb, size, opt, compiled, out):
         if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
             continue
         seen.append(Q)
-        if _regularity(P0, Q, h0, nb)[:2] >= best_score[:2]:
+        if _valence_counts(P0, Q, nb) >= best_score[:2]:
             continue  # the repairs after smoothing add defects (pillows), seldom remove one
         try:
             P, Q, h = _smoothed(P0.copy(), Q, h0.copy(), fixed0, size, opt, compiled)
         except MeshingError:
             continue
-        if _regularity(P, Q, h, nb)[:2] >= best_score[:2]:
+        if _valence_counts(P, Q, nb) >= best_score[:2]:
             continue  # nor does the worst pass, which costs more than the rest: not run for it
         worst = float(corner_jacobians(P, Q).min())
         if opt.worst_pass and worst < bound:
@@ -342,9 +342,22 @@ def _flattened(size) -> bool:
 def _regularity(P, quads, h, nb):
     """(irregular interior nodes, irregular nodes with the boundary's, share of edges in range).
 
-    Boundary nodes are judged against ``round(θ / 90°)`` at their angle θ;
-    an edge is in range when its length over the mean ``h`` of its ends lies
-    in [1/√2, √2] (as ``quality`` counts).
+    The counts are :func:`_valence_counts`; an edge is in range when its
+    length over the mean ``h`` of its ends lies in [1/√2, √2] (as ``quality``
+    counts).
+    """
+    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
+    e = np.unique(np.sort(e, axis=1), axis=0)
+    r = np.hypot(*(P[e[:, 0]] - P[e[:, 1]]).T) / (0.5 * (h[e[:, 0]] + h[e[:, 1]]))
+    in_range = float(np.mean((r >= 2**-0.5) & (r <= 2**0.5)))
+    return (*_valence_counts(P, quads, nb), in_range)
+
+
+def _valence_counts(P, quads, nb) -> tuple[int, int]:
+    """(interior nodes not in four quads, nodes not in their ideal number of quads).
+
+    Boundary nodes (the first ``nb``) are judged against ``round(θ / 90°)`` at
+    their angle θ (``_swap.ideal_valence``).
     """
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:nb] = True
@@ -352,20 +365,13 @@ def _regularity(P, quads, h, nb):
     used = val > 0
     inner = int(np.count_nonzero((val != 4) & used & ~fixed))
     every = int(np.count_nonzero((val != ideal_valence(P, quads, fixed)) & used))
-    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
-    e = np.unique(np.sort(e, axis=1), axis=0)
-    r = np.hypot(*(P[e[:, 0]] - P[e[:, 1]]).T) / (0.5 * (h[e[:, 0]] + h[e[:, 1]]))
-    in_range = float(np.mean((r >= 2**-0.5) & (r <= 2**0.5)))
-    return inner, every, in_range
+    return inner, every
 
 
 def _irregular(variant, nb) -> int:
     """Nodes of a ``_variants`` mesh not in their ideal number of quads (boundary: by angle)."""
     _, P, quads, _, _ = variant
-    fixed = np.zeros(len(P), dtype=bool)
-    fixed[:nb] = True
-    val = np.bincount(quads.ravel(), minlength=len(P))
-    return int(np.count_nonzero((val != ideal_valence(P, quads, fixed)) & (val > 0)))
+    return _valence_counts(P, quads, nb)[1]
 
 
 def _variants(loops, nb, size, opt, compiled, single=False):
