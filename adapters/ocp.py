@@ -110,7 +110,7 @@ try:
     from OCP.Message import Message
     from OCP.Poly import Poly_PolygonOnTriangulation, Poly_Triangle, Poly_Triangulation
     from OCP.TopAbs import TopAbs_IN, TopAbs_ON, TopAbs_Orientation, TopAbs_ShapeEnum
-    from OCP.TopExp import TopExp
+    from OCP.TopExp import TopExp, TopExp_Explorer
     from OCP.TopoDS import TopoDS, TopoDS_Compound, TopoDS_Iterator, TopoDS_Shape, TopoDS_Vertex
 
     # OCP 8 (OCCT 8.0) binds the NCollection templates once, in OCP.collections, instead
@@ -155,6 +155,9 @@ _SAMPLE_FIRST = 33  # first, size-blind sampling of a curve
 _SAMPLE_PER_H = 4.0  # then samples at most h / 4 apart, as cadquad._boundary.sample_polyline
 _SAMPLE_MAX = 20_000
 _GUARD_GRID = 12  # grid points per direction for the element-count estimate of a face
+#: why a face with no edge at all is skipped: nothing bounds it (a STEP face whose bound is
+#: missing reads as a whole, infinite plane) and nothing on it could be shared
+UNBOUNDED = "unbounded face: no boundary edges"
 
 
 # --------------------------------------------------------------------------------------
@@ -481,6 +484,8 @@ def _plane_frame(face):
     """
     if not BRep_Tool.IsGeometric_s(face):
         return None, TESSELLATED
+    if not TopExp_Explorer(face, _EDGE).More():
+        return None, UNBOUNDED
     surf = BRepAdaptor_Surface(face, False)
     stype = surf.GetType()
     is_plane = stype == GeomAbs_SurfaceType.GeomAbs_Plane
@@ -585,8 +590,15 @@ def _revolved_map(face, surf, stype, degenerate: bool):
     smap = (Unrolled if straight else Conformal)(kind, frame, v, rho, z, u_face)
     if degenerate and smap.layout == "strip":
         return None  # a degenerated edge off the axis: the strip would open it
-    # the table is the surface only if u is a rotation of one planar meridian
-    probe = np.array([[u0 + 0.3 * (u1 - u0), v0 + 0.7 * (v1 - v0)], [u1, 0.5 * (v0 + v1)]])
+    # the table is the surface only if u is a rotation of one planar meridian; probed at
+    # two of the table's own meridian samples, so that a curved meridian's interpolation
+    # between samples (5e-5 of a 9.5 radius at 513 samples) is not taken for a wrong frame
+    vk = (
+        (v0 + 0.7 * (v1 - v0), 0.5 * (v0 + v1))  # a straight meridian: exact anywhere
+        if straight
+        else v[[int(0.7 * (len(v) - 1)), (len(v) - 1) // 2]]
+    )
+    probe = np.array([[u0 + 0.3 * (u1 - u0), vk[0]], [u1, vk[1]]])
     got = np.array([_vec(surf.Value(float(a), float(b))) for a, b in probe])
     scale = 1.0 + float(rho.max()) + float(np.ptp(z))
     if np.abs(smap._model(probe[:, 0], probe[:, 1]) - got).max() > 1e-6 * scale:
@@ -758,7 +770,7 @@ class _Model:
             try:
                 with _kernel_guard("reading its surface", f"face {fid}"):
                     frame, reason = _plane_frame(face)
-                    if frame is None and reason != TESSELLATED and curved:
+                    if frame is None and reason not in (TESSELLATED, UNBOUNDED) and curved:
                         smap, reason = _surface_map(face)
                     if frame is not None or smap is not None:
                         props = GProp_GProps()
@@ -1429,7 +1441,7 @@ def describe(shape_or_path) -> list[dict]:
         with _kernel_guard("describing it", f"face {fid}"):
             frame, reason = _plane_frame(face)
             layout = "plane" if frame is not None else None
-            if frame is None and reason != TESSELLATED:
+            if frame is None and reason not in (TESSELLATED, UNBOUNDED):
                 smap, reason = _surface_map(face)
                 layout = None if smap is None else smap.layout
             if BRep_Tool.IsGeometric_s(face):

@@ -1,0 +1,124 @@
+"""Real parts cadquad had not seen (benchmarks/extra-step/robust/; sources: its SOURCES.tsv).
+
+One test per bug found on them: the fixed ones must stay fixed; the ones still open are
+strict xfails that say where the fault is, so they turn into failures once it is mended.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import cadquad
+
+bd = pytest.importorskip("build123d")
+ocp = pytest.importorskip("cadquad.adapters.ocp")
+
+PARTS = Path(__file__).parents[1] / "benchmarks" / "extra-step" / "robust"
+
+
+def _free_edges(quads) -> int:
+    q = np.asarray(quads, dtype=np.int64)
+    a, b = q.reshape(-1), np.roll(q, -1, axis=1).reshape(-1)
+    key = np.minimum(a, b) * (int(q.max()) + 1) + np.maximum(a, b)
+    _, uses = np.unique(key, return_counts=True)
+    return int((uses == 1).sum())
+
+
+# -- fixed: a face with no edge at all (its STEP bound missing) -----------------------
+def test_unbounded_face_in_a_step_file_is_skipped_not_estimated_as_infinite():
+    # OCCT's bug33665 file: a cube whose sixth ADVANCED_FACE names a bound that is not in
+    # the file, so OCCT reads it as a whole, infinite plane. Before: its area 8e100 went
+    # into the element estimate and every size raised TooManyElementsError.
+    path = PARTS / "occt_bug33665.step"
+    with pytest.warns(UserWarning, match="unbounded face"):
+        m = cadquad.mesh(path, size=2.0)
+    assert set(m.skipped_faces) == {6} and "no boundary edges" in m.skipped_faces[6]
+    assert sorted(m.faces) == [1, 2, 3, 4, 5]
+    assert cadquad.quality(m).sj_min > 0.9  # five 20 x 20 squares
+    assert _free_edges(m.quads) == 4 * 10  # the open side's four edges, 10 segments each
+    est = ocp.estimate(path, 2.0)
+    assert est["skipped"] == 1 and est["quads"] < 1000
+
+
+def test_unbounded_face_in_memory_is_skipped_beside_a_solid():
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace
+    from OCP.gp import gp_Pln
+
+    infinite = BRepBuilderAPI_MakeFace(gp_Pln()).Face()  # a plane with no wire
+    shape = bd.Compound([bd.Box(1, 1, 1), bd.Face(infinite)])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(shape, size=0.25)
+        info = ocp.describe(shape)
+    assert list(m.skipped_faces) == [7]
+    assert info[6]["flattening"] is None and "unbounded" in info[6]["reason"]
+    assert _free_edges(m.quads) == 0  # the box itself stays closed
+    assert cadquad.quality(m).sj_min > 0.9
+
+
+# -- fixed: a B-spline meridian revolved about an axis both its ends lie on ----------
+def test_revolved_bspline_ball_is_meshed_as_a_lens():
+    # the ABC part of OCCT's bug32596 has such a face (radius 9.5): the check that u is a
+    # rotation probed the meridian table between its samples, where its interpolation of a
+    # curved meridian is off by 5e-5, over the 3e-5 allowed; the face was then skipped
+    # as "poles on more than one side: not supported"
+    r = 10.0
+    a = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    xz = [(r * np.cos(t), r * np.sin(t)) for t in a]
+    xz[0], xz[-1] = (0.0, -r), (0.0, r)
+    with bd.BuildPart() as ball:
+        with bd.BuildSketch(bd.Plane.XZ):
+            with bd.BuildLine():
+                bd.Spline(*xz)
+                bd.Line((0, r), (0, -r))
+            bd.make_face()
+        bd.revolve(axis=bd.Axis.Z)
+    (info,) = ocp.describe(ball.part)
+    assert info["surface"] == "SurfaceOfRevolution" and info["flattening"] == "lens"
+    m = cadquad.mesh(ball.part, size=2.0)
+    assert not m.skipped_faces and m.n_quads > 100
+    assert cadquad.quality(m).sj_min > 0.1
+    assert _free_edges(m.quads) == 0
+
+
+# -- open: a hole tangent to the outer boundary, sharing a vertex with it -------------
+@pytest.mark.xfail(
+    strict=True,
+    raises=cadquad.MeshingError,
+    reason="core (_split): an inner ring sharing a vertex with the outer ring is never "
+    "joined at that vertex; the splitter stalls in ring closures",
+)
+def test_plate_with_a_hole_tangent_to_its_side():
+    plate = bd.Box(10, 6, 1) - bd.Pos(-3, 0, 0) * bd.Cylinder(2, 2)  # tangent to x = -5
+    m = cadquad.mesh(plate, size=1.0)
+    assert cadquad.quality(m).sj_min > 0
+    assert _free_edges(m.quads) == 0
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="core (_split): tangent holes, faces 39 and 85")
+def test_gehause_rohteil_every_face():
+    path = PARTS / "as_gehause_rohteil.stp"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(path, size=1.4, errors="skip")
+    assert not m.failed_faces, m.failed_faces
+
+
+# -- open: two-edge B-spline slivers and their B-spline neighbours (tie rod) ----------
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="core (sliver faces of two edges on a curved surface cross in the flat layout; "
+    "their 4-edge B-spline neighbours fold over)",
+)
+def test_tie_rod_every_face():
+    path = PARTS / "as_tie_rod.step"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(path, size=4.26, errors="skip")
+    assert not m.failed_faces, m.failed_faces
