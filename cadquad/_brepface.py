@@ -203,6 +203,15 @@ def on_surface(face, loops, points, fid, pts2d, quads, exc):
     with np.errstate(divide="ignore", invalid="ignore"):
         sj = cr / (l1 * l2)
     bad = ~((sj > 0) & (l1 > tiny) & (l2 > tiny)).all(axis=1)
+    # a coarse strip can join an interior node to both copies of a seam node (one quad
+    # then spans most of a turn and passes the corner test): two quad edges of the face
+    # then join the same two nodes of the shell, which four quads use. Those are folds.
+    b_ids = np.concatenate([ids for ids, *_ in loops])
+    glob = np.concatenate([b_ids, len(points) + np.arange(len(pts2d) - nb)])[quads]
+    a, b = glob.reshape(-1), np.roll(glob, -1, axis=1).reshape(-1)
+    key = np.minimum(a, b) * (len(points) + len(pts2d) + 1) + np.maximum(a, b)
+    _, inv, uses = np.unique(key, return_inverse=True, return_counts=True)
+    bad |= ((uses[inv] > 2) & (a != b)).reshape(-1, 4).any(axis=1)
     if bad.any():
         err = MeshingError(
             f"face {face.fid}: {int(bad.sum())} quad(s) fold over on the {smap.kind} surface "

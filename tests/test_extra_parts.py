@@ -85,6 +85,33 @@ def test_revolved_bspline_ball_is_meshed_as_a_lens():
     assert _free_edges(m.quads) == 0
 
 
+# -- fixed: a coarse strip on a cylinder folded over its seam -------------------------
+def _edge_uses(quads) -> np.ndarray:
+    q = np.asarray(quads, dtype=np.int64)
+    a, b = q.reshape(-1), np.roll(q, -1, axis=1).reshape(-1)
+    key = np.minimum(a, b) * (int(q.max()) + 1) + np.maximum(a, b)
+    return np.unique(key, return_counts=True)[1]
+
+
+@pytest.mark.parametrize("edge_op", ["fillet", "chamfer"])
+@pytest.mark.parametrize("size", [87.0, 120.0])
+def test_coarse_cylinder_strip_does_not_fold_over_its_seam(edge_op, size):
+    # OCCT's ec_exhaust-A at h = diagonal / 30 (a 30-radius pipe at h = 87): an interior
+    # node of the cylinder's strip was joined to both sides of the seam, so one quad
+    # spanned 210 degrees of the pipe; its corners passed the test at the quad's centre
+    # normal and the shell had an edge used by four quads. Such a quad is now a fold,
+    # which the repair refines.
+    pipe = bd.Cylinder(30, 300)
+    end = pipe.edges().sort_by(bd.Axis.Z)[0:1]
+    part = bd.fillet(end, 5) if edge_op == "fillet" else bd.chamfer(end, 3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(part, size=size)
+    uses = _edge_uses(m.quads)
+    assert uses.max() == 2 and uses.min() == 2  # closed and manifold
+    assert cadquad.quality(m).sj_min > 0.2
+
+
 # -- open: a hole tangent to the outer boundary, sharing a vertex with it -------------
 @pytest.mark.xfail(
     strict=True,
