@@ -28,7 +28,7 @@ import sys
 
 import _common  # noqa: F401  (puts tests/ on sys.path)
 import numpy as np
-from real_curved_pictures import diagonal
+from _common import bbox_diagonal
 from real_parts import DEFAULT_DIR, parts_in
 from real_parts_all import EXTRA_DIR
 
@@ -99,7 +99,7 @@ def report(path, div: float, n_faces: int) -> list[str]:
     from cadquad._export._cells import cell_quality
     from cadquad._worst import face_bound
 
-    h = diagonal(path) / div
+    h = bbox_diagonal(path) / div
     bounds = {}  # the discretized loops' bound of each face, at its last meshing
     job = ocp._mesh_face_job
 
