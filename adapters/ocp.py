@@ -1410,7 +1410,9 @@ def estimate(shape_or_path, size, *, curved: bool = True) -> dict:
         warnings.simplefilter("ignore")  # mesh_shape warns about the skipped faces
         model.classify(curved=curved)
     box = Bnd_Box()
-    BRepBndLib.AddOptimal_s(shape, box, False, False)
+    # the faces to mesh: an unbounded (skipped) face would make the box infinite
+    for face in model.faces.values() or [None]:
+        BRepBndLib.AddOptimal_s(shape if face is None else face.shape, box, False, False)
     # corners rather than Get(): OCP 8 returns Get() as a struct it cannot convert
     lo, hi = _vec(box.CornerMin()), _vec(box.CornerMax())
     (x0, y0, z0), (x1, y1, z1) = lo, hi

@@ -42,6 +42,7 @@ def test_unbounded_face_in_a_step_file_is_skipped_not_estimated_as_infinite():
     assert _free_edges(m.quads) == 4 * 10  # the open side's four edges, 10 segments each
     est = ocp.estimate(path, 2.0)
     assert est["skipped"] == 1 and est["quads"] < 1000
+    assert np.allclose(est["extent"], 20.0, rtol=1e-6)  # the box of the faces to mesh
 
 
 def test_unbounded_face_in_memory_is_skipped_beside_a_solid():
