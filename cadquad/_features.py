@@ -67,8 +67,16 @@ class ThinFeatureCap:
         return h
 
 
+#: a point set this small is measured in numpy, every point against every one: a query
+#: of the R-tree costs about 6 us a point, and making the shapely points 3 us more
+_BRUTE_POINTS = 256
+_BRUTE_PAIRS = 1 << 20  # query points x set points per chunk
+
+
 def _distance(xy, geom):
     """Distances from points to ``geom``; a point cloud through its R-tree (GEOS scans it)."""
+    if isinstance(geom, _PointSet) and len(geom._xy) <= _BRUTE_POINTS:
+        return _nearest_brute(xy, geom._xy)
     pts = shapely.points(xy)
     if isinstance(geom, shapely.STRtree):
         _, d = geom.query_nearest(pts, return_distance=True, all_matches=False)
@@ -174,6 +182,17 @@ def point_caps(points: np.ndarray, caps: np.ndarray, h_max: float) -> list:
     out = []
     for lev in np.unique(k):
         out.append((h_max * 2.0 ** (-lev / 2.0), _PointSet(points[k == lev])))
+    return out
+
+
+def _nearest_brute(xy, pts):
+    """Distance from each of ``xy`` to the nearest of ``pts``, as GEOS computes it."""
+    out = np.empty(len(xy))
+    step = max(1, _BRUTE_PAIRS // max(1, len(pts)))
+    for i in range(0, len(xy), step):
+        dx = xy[i : i + step, None, 0] - pts[None, :, 0]
+        dy = xy[i : i + step, None, 1] - pts[None, :, 1]
+        out[i : i + step] = np.sqrt((dx * dx + dy * dy).min(axis=1))
     return out
 
 
