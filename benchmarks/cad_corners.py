@@ -96,23 +96,24 @@ def report(path, div: float, n_faces: int) -> list[str]:
     from cadquad.adapters import ocp
 
     import cadquad
+    from cadquad import _brep
     from cadquad._export._cells import cell_quality
     from cadquad._worst import face_bound
 
     h = bbox_diagonal(path) / div
     bounds = {}  # the discretized loops' bound of each face, at its last meshing
-    job = ocp._mesh_face_job
+    job = _brep.mesh_face_job  # wrapped in this process: workers=1 below
 
     def job_bound(j):
         r = job(j)
         bounds[j[0]] = face_bound(j[1])
         return r
 
-    ocp._mesh_face_job = job_bound
+    _brep.mesh_face_job = job_bound
     try:
-        mesh = cadquad.mesh(str(path), size=h, errors="skip")
+        mesh = cadquad.mesh(str(path), size=h, errors="skip", workers=1)
     finally:
-        ocp._mesh_face_job = job
+        _brep.mesh_face_job = job
     sj = np.asarray(cell_quality(mesh)["scaled_jacobian"])
     fids = np.asarray(mesh.face_ids)
     worst = sorted((float(sj[fids == f].min()), f) for f in mesh.faces)[:n_faces]
