@@ -114,6 +114,7 @@ from ._edgenodes import (
 )
 from ._errors import CADError, CadquadError, GeometryError, TooManyElementsError
 from ._face import FaceOptions
+from ._geom2d import corner_jacobians
 from ._quadmesh import FaceMesh, QuadMesh
 from ._sizes import SizeFunction
 from ._surface import flat_size
@@ -384,6 +385,47 @@ def mesh_brep(
             break
         changed = disc.repair([pending[f][1] for f in repairable])
         todo = sorted(set(faces_using(wires_of(model.faces), changed)) | set(repairable))
+    # 6. a planar face its worst pass left under issue 16's bound: two more segments on
+    # an edge near its worst corner, where that lifts it (Discretization.mend_counts)
+    if options is None or (options.smooth and options.worst_pass):
+        from ._worst import face_bound
+
+        def worst(fid):
+            if fid not in results:
+                return None
+            sj = _jacobians(*results[fid][1:3])
+            pts, quads = results[fid][1:3]
+            q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
+            bound = face_bound([uv for *_, uv in prepared[fid]])
+            return float(sj[q, c]), bound, pts[quads[q, c]]
+
+        def remesh(fids, keep=False):
+            points = disc.point_array()
+            saved = {f: prepared[f] for f in fids}
+            try:
+                for fid in fids:
+                    face = model.faces[fid]
+                    prepared[fid] = orient_loops(model, face, face_loops(model, face), points)
+                    validate_loops(face, [uv for *_, uv in prepared[fid]])
+                out = {f: mesh_face_job(job(f)) for f in fids}
+            except CadquadError:
+                out = None
+            up = {}
+            for fid, r in (out or {}).items():
+                if r[3] is None and model.faces[fid].smap is not None:
+                    out[fid], up[fid] = on_surface(model.faces[fid], prepared[fid], points, *r)
+            if out is None or any(r[3] is not None for r in out.values()):
+                prepared.update(saved)
+                return None
+            sj = {f: float(_jacobians(r[1], r[2]).min()) for f, r in out.items()}
+            if keep:
+                results.update(out)
+                lifted.update(up)
+            else:
+                prepared.update(saved)
+            return sj
+
+        disc.mend_counts(worst, remesh)
     mended = sorted(f for f in ever_failed if f in results)
     if mended:
         log.warning(
@@ -399,6 +441,13 @@ def mesh_brep(
             exc = type(exc)(f"{exc} (after {rnd} round(s) of local size reduction)")
         fail(fid, exc)
     return _assembled(model, disc, prepared, lifted, results, sf, failed)
+
+
+def _jacobians(pts, quads):
+    """A flat face mesh's corner Jacobians, the quads turned counter-clockwise (a curved
+    face's flat quads face its outward normal, :func:`cadquad._brepface.on_surface`)."""
+    sj = corner_jacobians(pts, quads)
+    return -sj if sj.sum() < 0 else sj
 
 
 def _assembled(model, disc, prepared, lifted, results, sf, failed) -> QuadMesh:

@@ -46,6 +46,10 @@ SLIVER = 1e-3
 _FIXED_COST = 1e3
 #: trouble spots kept per face and round (each is a cap every size query evaluates)
 _MOST_SPOTS = 64
+#: a face under its bound after meshing tries two more segments on its edges this near
+#: its worst corner (in sizes), at most this many of them (each try meshes the faces on it)
+_MEND_NEAR = 2.0
+_MEND_MOST = 6
 
 
 @dataclass
@@ -430,11 +434,7 @@ class Discretization:
         from ._worst import face_bound
 
         edges = self.model.edges
-        tied = set()
-        if self.strips is not None:
-            st = self.strips
-            tied = {*st.order, *st.chains, *st.band_of, *st.corner}
-            tied |= {e for c in st.chains.values() for e in c}
+        tied = self._tied()
         more: set[int] = set()
         for face in self.model.faces.values():
             wire = [e for e, _ in face.wires[0]] if len(face.wires) == 1 else []
@@ -472,6 +472,139 @@ class Discretization:
                 self.strips.last[self.strips.group[self.col[e]]] += 2  # its own unknown
         self.place(n, sorted(more), on_error)
         return sorted(more)
+
+    def mend_counts(self, worst, remesh) -> list[int]:
+        """Two more segments on an edge of a face its worst pass left under issue 16's
+        bound, where that lifts it (after the face is meshed: the boundary's fault).
+
+        A small face's quads are held by its boundary nodes: one segment on a
+        10-long side beside a 5-deep notch (as_ANC101 face 41, 0.585), two on a
+        letter's 180° turn whose inner side has one (as_nist_ctc_01 face 134, 0.547);
+        no motion of the free nodes mends them. ``worst(fid)`` is a meshed planar
+        face's ``(worst SJ, bound, worst corner in its frame)`` or None;
+        ``remesh(fids, keep=False)`` meshes those faces again with the nodes as they
+        are now and returns ``{fid: worst SJ}``, or None if one failed (``keep``:
+        the meshes replace the faces' own). Up to :data:`_MEND_MOST` edges
+        of the face nearest its worst corner (within :data:`_MEND_NEAR` sizes),
+        untied, on planar faces only, are each tried with two more segments (every
+        face's parity kept); the face's best gain is kept if no other face on
+        that edge falls under both its bound and its own worst. Returns the
+        edges changed (their faces are meshed with them).
+        """
+        edges = self.model.edges
+        tied = self._tied()
+        changed, tried, kept = [], set(), set()
+        for fid, face in sorted(self.model.faces.items()):
+            got = worst(fid) if face.smap is None else None
+            if got is None or got[0] >= got[1] - 1e-9:
+                continue
+            _, bound, at = got
+            wire = sorted({e for w in face.wires for e, _ in w} - tied)
+            near = []
+            for e in wire:
+                users = faces_using(wires_of(self.model.faces), [e])
+                if any(worst(f) is None for f in users) or edges[e].nodes is None:
+                    continue
+                p = edges[e].points - face.origin
+                d = float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
+                if d <= _MEND_NEAR * float(edges[e].h.min()):
+                    near.append((d, e, None))
+            lifts = []  # the face alone first: which edges lift it to its bound
+            for _, e, _ in sorted(near)[:_MEND_MOST]:
+                alone = self._with_more((e,), lambda fid=fid: remesh([fid]))
+                tried.add(fid)
+                if alone is not None and alone[fid] >= bound - 1e-9:
+                    lifts.append((-alone[fid], e))
+            pick = None
+            for _, e in sorted(lifts):
+                todo = [(e,)]
+                while todo and pick is None:
+                    es = todo.pop()
+                    users = faces_using(wires_of(self.model.faces), es)
+                    before = {f: worst(f) for f in users}
+                    if any(b is None for b in before.values()):
+                        continue
+                    after = self._with_more(es, lambda users=users: remesh(users))
+                    tried |= set(users)
+                    if after is None or after[fid] < bound - 1e-9:
+                        continue
+                    low = [f for f in users if f != fid and after[f] < min(*before[f][:2]) - 1e-9]
+                    if not low:
+                        pick = es, users
+                    elif len(es) == 1:  # a strip beyond the edge: its other side too
+                        across = [self._across(f, e) for f in low]
+                        if None not in across and not set(across) & tied:
+                            todo.append((e, *across))
+                if pick is not None:
+                    break
+            if pick is None:
+                continue
+            es, users = pick
+            state = self._state(es)
+            self._more(es, 2)
+            if remesh(users, keep=True) is None:  # not as tried: the faces keep theirs
+                self._restore(state)
+                continue
+            for e in es:
+                self.mins[e] = max(self.mins[e], int(self.n[self.col[e]]))
+            changed += es
+            kept |= set(users)
+        if tried - kept:  # their meshes as kept, each meshed last (a recording sees those)
+            remesh(sorted(tried - kept), keep=True)
+        return changed
+
+    def _tied(self) -> set[int]:
+        """The edges whose counts or nodes the strips set (left alone by the kite rules)."""
+        if self.strips is None:
+            return set()
+        st = self.strips
+        tied = {*st.order, *st.chains, *st.band_of, *st.corner}
+        return tied | {e for c in st.chains.values() for e in c}
+
+    def _across(self, fid, eid):
+        """The edge of face ``fid`` opposite ``eid``, if it is a strip (one wire, four edges)."""
+        wire = self.model.faces[fid].wires
+        if len(wire) != 1 or len(wire[0]) != 4:
+            return None
+        ids = [e for e, _ in wire[0]]
+        if len(set(ids)) != 4 or eid not in ids:
+            return None
+        return ids[(ids.index(eid) + 2) % 4]
+
+    def _more(self, eids, k):
+        """Edges ``eids`` placed with ``k`` more segments each (their own parity unknowns)."""
+        n = self.n.copy()
+        for eid in eids:
+            col = self.col[eid]
+            n[col] += k
+            if self.strips is not None and self.strips.last is not None:
+                self.strips.last[self.strips.group[col]] += k
+        self.place(n, sorted(eids))
+
+    def _with_more(self, eids, then):
+        """``then()`` with edges ``eids`` placed with two more segments each, then put back."""
+        state = self._state(eids)
+        self._more(eids, 2)
+        try:
+            return then()
+        finally:
+            self._restore(state)
+
+    def _state(self, eids):
+        edges = self.model.edges
+        last = None if self.strips is None or self.strips.last is None else self.strips.last.copy()
+        ends = [(e, edges[e].n, edges[e].nodes, edges[e].params, edges[e].points) for e in eids]
+        return self.n.copy(), last, ends
+
+    def _restore(self, state):
+        """Edges put back as they were, their node ids too (so the loops of the faces on
+        them stay valid; the nodes placed since are orphans)."""
+        self.n, last, ends = state
+        for e, *was in ends:
+            edge = self.model.edges[e]
+            edge.n, edge.nodes, edge.params, edge.points = was
+        if last is not None:
+            self.strips.last[:] = last
 
     def _loop_uv(self, face, eid=None, count=None):
         """The node ids and face-frame ``(x, y)`` (counter-clockwise) of a one-wire face;

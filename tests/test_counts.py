@@ -1,8 +1,12 @@
-"""Segment counts that a face's corners need (``Discretization.split_kites``).
+"""Segment counts that a face's corners need (``Discretization.split_kites``,
+``Discretization.mend_counts``).
 
 A face whose wire has four nodes is one quad, whose corner at a node of angle
 ``θ`` has the scaled Jacobian ``sin θ``; past ``180° - asin 0.6`` no mesh of those
 nodes reaches issue 16's bound, so an edge of the wire gets two more segments.
+A larger face that its worst pass leaves under the bound gets two more segments
+on an edge near its worst corner (and on the far side of a strip beyond it),
+where that lifts it and lowers no face on those edges under its bound.
 """
 
 from __future__ import annotations
@@ -55,3 +59,77 @@ def test_fine_kites_keep_their_quad():
     m = _mesh(cq.Workplane().box(1, 2, 3).val(), 10.0)
     assert m.n_quads == 6
     assert m.quality().sj_min > 0.999
+
+
+def _notched_plate():
+    """as_ANC101 face 41's U: a 39.2 x 10 plate with an 18.8 x 5 notch, 5 thick."""
+    outline = [(0, 0), (9.48, 0), (9.48, 5), (28.3, 5), (28.3, 0), (39.2, 0), (39.2, 10), (0, 10)]
+    return cq.Workplane("XY").polyline(outline).close().extrude(5).val()
+
+
+def _hairpin_groove():
+    """as_nist_ctc_01's engraved S turn: a groove 4.6 wide and 2 deep, two straight
+    legs joined by a 180° turn (radii 6.8 and 2.2), cut into a 50 x 30 x 10 block."""
+
+    def region(r):
+        disc = cq.Workplane("XY").circle(r).extrude(2)
+        return disc.union(cq.Workplane("XY").center(-10, 0).rect(20, 2 * r).extrude(2))
+
+    groove = region(6.8).cut(region(2.2)).translate((0, 0, 8))
+    return cq.Workplane("XY").center(-5, 0).rect(50, 30).extrude(10).cut(groove).val()
+
+
+def _worst_per_face(m):
+    """Each face's worst SJ; and the surface closed: every edge in two quads (the
+    faces on a changed edge meshed with its new nodes, the others with their own)."""
+    q = np.asarray(m.quads)
+    pairs = np.sort(np.stack([q, np.roll(q, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    _, uses = np.unique(pairs, axis=0, return_counts=True)
+    assert (uses == 2).all()
+    return {int(f): m.quality(face_id=int(f)).sj_min for f in np.unique(m.face_ids)}
+
+
+def test_notched_plate_side_gets_segments():
+    # at h = 8 the plate's 10-long ends, its legs' 9.5-long feet and 5-deep notch sides
+    # have one segment each: the face beside the notch is 0.52 (a quad corner of 31°
+    # at the foot of the end), which no free node mends; two more segments on an
+    # edge by that corner lift it, and every face here has corners of 90° (bound 0.6)
+    m = _mesh(_notched_plate(), 8.0)
+    assert not m.failed_faces
+    worst = _worst_per_face(m)
+    assert min(worst.values()) >= 0.6, worst
+
+
+def test_letter_turn_gets_segments():
+    # at h = 10 the groove's floor is one quad across, its turn's outer arc has two
+    # segments against one on the inner (0.56); two more on the outer arc need two
+    # more on the far side of the wall beyond it (a strip of one quad: 0.37 else)
+    m = _mesh(_hairpin_groove(), 10.0)
+    assert not m.failed_faces
+    worst = _worst_per_face(m)
+    floor = _face_of(m, lambda p: np.ptp(p[:, 2]) < 1e-9 and abs(p[0, 2] - 8) < 1e-9)
+    assert worst[floor] >= 0.6, worst
+    assert min(worst.values()) >= 0.6, worst
+
+
+def test_faces_at_their_bound_are_not_mended(monkeypatch):
+    # every face at its bound: the mending meshes nothing again, changes nothing
+    from cadquad._edgenodes import Discretization
+
+    shape = _notched_plate()
+    m = _mesh(shape, 7.0)
+    assert min(_worst_per_face(m).values()) >= 0.6
+    calls = []
+    mend = Discretization.mend_counts
+
+    def counted(self, worst, remesh):
+        def spied(fids, keep=False):
+            calls.append(fids)
+            return remesh(fids, keep)
+
+        return mend(self, worst, spied)
+
+    monkeypatch.setattr(Discretization, "mend_counts", counted)
+    again = _mesh(shape, 7.0)
+    assert not calls
+    assert np.array_equal(again.points, m.points) and np.array_equal(again.quads, m.quads)
