@@ -399,33 +399,39 @@ def mesh_brep(
             bound = face_bound([uv for *_, uv in prepared[fid]])
             return float(sj[q, c]), bound, pts[quads[q, c]]
 
-        def remesh(fids, keep=False):
+        last = {}  # the meshes of the last remesh, and their loops
+
+        def remesh(fids):
             points = disc.point_array()
-            saved = {f: prepared[f] for f in fids}
+            loops, out, up = {}, {}, {}
             try:
                 for fid in fids:
                     face = model.faces[fid]
-                    prepared[fid] = orient_loops(model, face, face_loops(model, face), points)
-                    validate_loops(face, [uv for *_, uv in prepared[fid]])
-                out = {f: mesh_face_job(job(f)) for f in fids}
+                    loops[fid] = orient_loops(model, face, face_loops(model, face), points)
+                    validate_loops(face, [uv for *_, uv in loops[fid]])
             except CadquadError:
-                out = None
-            up = {}
-            for fid, r in (out or {}).items():
-                if r[3] is None and model.faces[fid].smap is not None:
-                    out[fid], up[fid] = on_surface(model.faces[fid], prepared[fid], points, *r)
-            if out is None or any(r[3] is not None for r in out.values()):
-                prepared.update(saved)
                 return None
-            sj = {f: float(_jacobians(r[1], r[2]).min()) for f, r in out.items()}
-            if keep:
-                results.update(out)
-                lifted.update(up)
-            else:
+            saved = {f: prepared[f] for f in fids}
+            prepared.update(loops)  # what job() reads
+            try:
+                out = {f: mesh_face_job(job(f)) for f in fids}
+            finally:
                 prepared.update(saved)
-            return sj
+            for fid, r in out.items():
+                if r[3] is None and model.faces[fid].smap is not None:
+                    out[fid], up[fid] = on_surface(model.faces[fid], loops[fid], points, *r)
+            if any(r[3] is not None for r in out.values()):
+                return None
+            last.clear()
+            last.update(loops=loops, out=out, up=up)
+            return {f: float(_jacobians(r[1], r[2]).min()) for f, r in out.items()}
 
-        disc.mend_counts(worst, remesh)
+        def keep():
+            prepared.update(last["loops"])
+            results.update(last["out"])
+            lifted.update(last["up"])
+
+        disc.mend_counts(worst, remesh, keep)
     mended = sorted(f for f in ever_failed if f in results)
     if mended:
         log.warning(

@@ -473,27 +473,29 @@ class Discretization:
         self.place(n, sorted(more), on_error)
         return sorted(more)
 
-    def mend_counts(self, worst, remesh) -> list[int]:
+    def mend_counts(self, worst, remesh, keep) -> list[int]:
         """Two more segments on an edge of a face its worst pass left under issue 16's
         bound, where that lifts it (after the face is meshed: the boundary's fault).
 
         A small face's quads are held by its boundary nodes: one segment on a
         10-long side beside a 5-deep notch (as_ANC101 face 41, 0.585), two on a
         letter's 180° turn whose inner side has one (as_nist_ctc_01 face 134, 0.547);
-        no motion of the free nodes mends them. ``worst(fid)`` is a meshed planar
-        face's ``(worst SJ, bound, worst corner in its frame)`` or None;
-        ``remesh(fids, keep=False)`` meshes those faces again with the nodes as they
-        are now and returns ``{fid: worst SJ}``, or None if one failed (``keep``:
-        the meshes replace the faces' own). Up to :data:`_MEND_MOST` edges
-        of the face nearest its worst corner (within :data:`_MEND_NEAR` sizes),
-        untied, on planar faces only, are each tried with two more segments (every
-        face's parity kept); the face's best gain is kept if no other face on
-        that edge falls under both its bound and its own worst. Returns the
-        edges changed (their faces are meshed with them).
+        no motion of the free nodes mends them. ``worst(fid)`` is a meshed face's
+        ``(worst SJ, bound, worst corner in its frame)``, or None; ``remesh(fids)``
+        meshes those faces again with the nodes as they are now and returns
+        ``{fid: worst SJ}``, or None if one failed; ``keep()`` puts the last meshes
+        in place of the faces' own. The edges of a planar face under its bound
+        nearest its worst corner (within :data:`_MEND_NEAR` sizes, at most
+        :data:`_MEND_MOST`, untied by the strips) are tried in turn with two more
+        segments (every face's parity kept), the face alone first; the first that
+        lifts it to its bound and lowers no other face on the edge under both its
+        bound and its own worst is kept. A face on the edge that it would lower, a
+        strip of four edges (a groove's wall), is tried with two more segments on
+        its far side too. Returns the edges changed.
         """
         edges = self.model.edges
         tied = self._tied()
-        changed, tried, kept = [], set(), set()
+        changed, stale = [], set()
         for fid, face in sorted(self.model.faces.items()):
             got = worst(fid) if face.smap is None else None
             if got is None or got[0] >= got[1] - 1e-9:
@@ -509,48 +511,45 @@ class Discretization:
                 d = float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
                 if d <= _MEND_NEAR * float(edges[e].h.min()):
                     near.append((d, e, None))
-            lifts = []  # the face alone first: which edges lift it to its bound
-            for _, e, _ in sorted(near)[:_MEND_MOST]:
-                alone = self._with_more((e,), lambda fid=fid: remesh([fid]))
-                tried.add(fid)
-                if alone is not None and alone[fid] >= bound - 1e-9:
-                    lifts.append((-alone[fid], e))
-            pick = None
-            for _, e in sorted(lifts):
-                todo = [(e,)]
-                while todo and pick is None:
+            for _, e, _ in sorted(near)[:_MEND_MOST]:  # the face alone first
+                alone, _ = self._try((e,), lambda fid=fid: (remesh([fid]), False))
+                stale.add(fid)
+                if alone is None or alone[fid] < bound - 1e-9:
+                    continue
+                todo, done = [(e,)], False
+                while todo and not done:
                     es = todo.pop()
                     users = faces_using(wires_of(self.model.faces), es)
                     before = {f: worst(f) for f in users}
                     if any(b is None for b in before.values()):
                         continue
-                    after = self._with_more(es, lambda users=users: remesh(users))
-                    tried |= set(users)
-                    if after is None or after[fid] < bound - 1e-9:
-                        continue
-                    low = [f for f in users if f != fid and after[f] < min(*before[f][:2]) - 1e-9]
-                    if not low:
-                        pick = es, users
-                    elif len(es) == 1:  # a strip beyond the edge: its other side too
+
+                    def judge(fid=fid, users=users, before=before, bound=bound):
+                        after = remesh(users)
+                        if after is None or after[fid] < bound - 1e-9:
+                            return [], False
+                        low = [
+                            f for f in users if f != fid and after[f] < min(*before[f][:2]) - 1e-9
+                        ]
+                        if not low:
+                            keep()
+                        return low, not low
+
+                    low, done = self._try(es, judge)
+                    stale |= set(users)
+                    if done:
+                        stale -= set(users)
+                        for b in es:
+                            self.mins[b] = max(self.mins[b], int(self.n[self.col[b]]))
+                        changed += es
+                    elif low and len(es) == 1:  # a strip beyond the edge: its other side too
                         across = [self._across(f, e) for f in low]
                         if None not in across and not set(across) & tied:
                             todo.append((e, *across))
-                if pick is not None:
+                if done:
                     break
-            if pick is None:
-                continue
-            es, users = pick
-            state = self._state(es)
-            self._more(es, 2)
-            if remesh(users, keep=True) is None:  # not as tried: the faces keep theirs
-                self._restore(state)
-                continue
-            for e in es:
-                self.mins[e] = max(self.mins[e], int(self.n[self.col[e]]))
-            changed += es
-            kept |= set(users)
-        if tried - kept:  # their meshes as kept, each meshed last (a recording sees those)
-            remesh(sorted(tried - kept), keep=True)
+        if stale and remesh(sorted(stale)) is not None:
+            keep()  # the meshes they keep, each meshed last (a recording sees those)
         return changed
 
     def _tied(self) -> set[int]:
@@ -581,14 +580,18 @@ class Discretization:
                 self.strips.last[self.strips.group[col]] += k
         self.place(n, sorted(eids))
 
-    def _with_more(self, eids, then):
-        """``then()`` with edges ``eids`` placed with two more segments each, then put back."""
+    def _try(self, eids, then):
+        """``then()`` with edges ``eids`` placed with two more segments each; a pair
+        ``(result, keep)``: kept so if ``keep``, else the edges are put back."""
         state = self._state(eids)
         self._more(eids, 2)
+        out, ok = None, False
         try:
-            return then()
+            out, ok = then()
         finally:
-            self._restore(state)
+            if not ok:
+                self._restore(state)
+        return out, ok
 
     def _state(self, eids):
         edges = self.model.edges

@@ -122,12 +122,12 @@ def test_faces_at_their_bound_are_not_mended(monkeypatch):
     calls = []
     mend = Discretization.mend_counts
 
-    def counted(self, worst, remesh):
-        def spied(fids, keep=False):
+    def counted(self, worst, remesh, keep):
+        def spied(fids):
             calls.append(fids)
-            return remesh(fids, keep)
+            return remesh(fids)
 
-        return mend(self, worst, spied)
+        return mend(self, worst, spied, keep)
 
     monkeypatch.setattr(Discretization, "mend_counts", counted)
     again = _mesh(shape, 7.0)
