@@ -111,7 +111,8 @@ class FaceOptions:
         irregular interior nodes is kept if it has fewer than the mesh it came
         from, no more irregular nodes counting the boundary's, a worst element
         no worse than ``min(bound, worst - 0.01)`` and at most 2.5 points fewer
-        of its edges within [h/√2, √2 h].
+        of its edges within [h/√2, √2 h]. If one is kept, a second round of
+        runs starts from it (``ANNEAL_ROUNDS``), judged the same way.
     worst_pass : bool
         After the pipeline, repair the quads whose worst corner is under
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
@@ -262,6 +263,9 @@ ANNEAL_QUADS = 200
 ANNEAL_SEEDS = 8
 ANNEAL_STEPS = 60000
 ANNEAL_FULL = 80
+#: rounds of runs, each from the best mesh so far (smoothed: its corners judged
+#: where they now are), until one finds nothing better
+ANNEAL_ROUNDS = 2
 #: the starting temperatures of the runs, in turn
 ANNEAL_TEMPERATURES = (0.3, 0.45)
 #: ... and only if at least this many, and this share, of its interior nodes are
@@ -279,14 +283,17 @@ def _annealed(loops, nb, size, opt, compiled, out):
     The greedy make-up ends each column of a steep grading at its own 3-5
     pair or 3 under a 6; annealing the swaps finds meshes whose rows turn
     back to the fine edge around shared 3s (the 1 × 0.4 strip: 9 → 6
-    irregular interior nodes of 67, gmsh 10 of 81). ``out`` is a
-    ``_variants`` tuple; so is the result.
+    irregular interior nodes of 67, gmsh 10 of 81). If a round keeps a
+    mesh, the next starts from it, smoothed: the corner guards then judge
+    its boundary corners where they now are, and the runs reach meshes the
+    first could not (the 1 × 0.3 strip: 13 → 12 irregular nodes counting the
+    boundary's, edges in range 79.7 → 81.3 %; ``l_bracket_coarse`` 8 → 5
+    irregular interior nodes of 43). Each round is judged against ``out``.
+    ``out`` is a ``_variants`` tuple; so is the result.
     """
     worst0, P0, Q0, h0, split = out
     fixed0 = np.zeros(len(P0), dtype=bool)
     fixed0[:nb] = True
-    ideal = ideal_valence(P0, Q0, fixed0)
-    cheap = fixed0 & (ideal == 2) & _steep(P0, Q0, h0, STEEP)
     score0 = _regularity(P0, Q0, h0, nb)
     n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
     if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
@@ -297,33 +304,40 @@ def _annealed(loops, nb, size, opt, compiled, out):
     seen = [Q0]
     steps = int(ANNEAL_STEPS * min(1.0, len(Q0) / ANNEAL_FULL))
     kernels = get_kernels() if compiled else None  # the same runs, compiled
-    for seed in range(ANNEAL_SEEDS):
-        t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
-        Q = count_anneal(P0, Q0, fixed0, cheap, steps, seed, t0=t0, kernels=kernels)
-        if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
-            continue
-        seen.append(Q)
-        if _valence_counts(P0, Q, nb) >= best_score[:2]:
-            continue  # the repairs after smoothing add defects (pillows), seldom remove one
-        try:
-            P, Q, h = _smoothed(P0.copy(), Q, h0.copy(), fixed0, size, opt, compiled)
-        except MeshingError:
-            continue
-        if _valence_counts(P, Q, nb) >= best_score[:2]:
-            continue  # nor does the worst pass, which costs more than the rest: not run for it
-        worst = float(corner_jacobians(P, Q).min())
-        if opt.worst_pass and worst < bound:
-            P, Q, h = improve_worst(P, Q, h, nb, bound, compiled=compiled)
-            if size.constant is None:
-                h = size(P)
+    for _ in range(ANNEAL_ROUNDS):
+        start = best
+        _, Ps, Qs, hs, _ = start
+        ideal = ideal_valence(Ps, Qs, fixed0)
+        cheap = fixed0 & (ideal == 2) & _steep(Ps, Qs, hs, STEEP)
+        for seed in range(ANNEAL_SEEDS):
+            t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
+            Q = count_anneal(Ps, Qs, fixed0, cheap, steps, seed, t0=t0, kernels=kernels)
+            if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
+                continue
+            seen.append(Q)
+            if _valence_counts(Ps, Q, nb) >= best_score[:2]:
+                continue  # the repairs after smoothing add defects (pillows), seldom remove one
+            try:
+                P, Q, h = _smoothed(Ps.copy(), Q, hs.copy(), fixed0, size, opt, compiled)
+            except MeshingError:
+                continue
+            if _valence_counts(P, Q, nb) >= best_score[:2]:
+                continue  # nor does the worst pass, which costs more than the rest: not run for it
             worst = float(corner_jacobians(P, Q).min())
-        if worst < need:
-            continue
-        score = _regularity(P, Q, h, nb)
-        if score[0] >= score0[0] or score[1] > score0[1] or score[2] < score0[2] - _RANGE_SLACK:
-            continue
-        if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
-            best, best_score = (worst, P, Q, h, split), score
+            if opt.worst_pass and worst < bound:
+                P, Q, h = improve_worst(P, Q, h, nb, bound, compiled=compiled)
+                if size.constant is None:
+                    h = size(P)
+                worst = float(corner_jacobians(P, Q).min())
+            if worst < need:
+                continue
+            score = _regularity(P, Q, h, nb)
+            if score[0] >= score0[0] or score[1] > score0[1] or score[2] < score0[2] - _RANGE_SLACK:
+                continue
+            if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
+                best, best_score = (worst, P, Q, h, split), score
+        if best is start:
+            break  # this round found nothing better: another from the same mesh would not
     return best
 
 

@@ -188,3 +188,22 @@ def test_count_anneal_keeps_a_conforming_mesh_and_never_costs_more():
         assert val[inner].min() >= 3 and val[inner].max() <= 6
         costs.append(_count_cost(P, Q1, fixed, cheap))
     assert max(costs) <= cost0 and min(costs) < cost0
+
+
+def test_anneal_rounds_go_on_from_the_best_mesh(monkeypatch):
+    """A second round of runs from the smoothed best: the 1 × 0.3 strip 13 → 12 irregular nodes.
+
+    Measured (2026-12-22): 10 of 58 interior nodes either way, boundary nodes
+    in three quads 3 → 2, edges in range 79.7 → 81.3 %, worst SJ 0.628 → 0.629.
+    """
+    import cadquad._face as face
+
+    geom, size = _strip("strip_03")
+    more = cadquad.mesh(geom, size=size)
+    monkeypatch.setattr(face, "ANNEAL_ROUNDS", 1)
+    one = cadquad.mesh(geom, size=size)
+    q_more, q_one = cadquad.quality(more), cadquad.quality(one)
+    (in_more, all_more), (in_one, all_one) = _counts(more), _counts(one)
+    assert in_more <= in_one and all_more < all_one
+    assert q_more.inverted == 0 and q_more.sj_min >= min(0.6, q_one.sj_min - 0.01)
+    assert q_more.size_in_range >= q_one.size_in_range - 0.025

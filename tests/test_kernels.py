@@ -449,7 +449,8 @@ def test_anneal_dispatch_uses_the_kernel(monkeypatch):
     monkeypatch.setattr(knb, "count_anneal", counted)
     size = lambda p: 0.04 + 0.2 * np.asarray(p)[:, 1]  # noqa: E731
     m = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=True)
-    assert len(calls) == cadquad._face.ANNEAL_SEEDS
+    seeds, rounds = cadquad._face.ANNEAL_SEEDS, cadquad._face.ANNEAL_ROUNDS
+    assert calls and len(calls) % seeds == 0 and len(calls) <= seeds * rounds  # every run
     monkeypatch.undo()
     ref = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=False)
     np.testing.assert_array_equal(m.quads, ref.quads)
