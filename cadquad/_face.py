@@ -288,12 +288,14 @@ def _annealed(loops, nb, size, opt, compiled, out):
     its boundary corners where they now are, and the runs reach meshes the
     first could not (the 1 × 0.3 strip: 13 → 12 irregular nodes counting the
     boundary's, edges in range 79.7 → 81.3 %; ``l_bracket_coarse`` 8 → 5
-    irregular interior nodes of 43). Each round is judged against ``out``.
+    irregular interior nodes of 43). Each round is judged against ``out``,
+    and a later one also against the mesh it starts from: its worst element
+    no worse than that one's by 0.01 and its edges in range by 2.5 points
+    (on the coarse plate with a hole of ``test_calculix`` a second round
+    would take 12 → 11 irregular interior nodes at a worst SJ 0.684 → 0.632).
     ``out`` is a ``_variants`` tuple; so is the result.
     """
     worst0, P0, Q0, h0, split = out
-    fixed0 = np.zeros(len(P0), dtype=bool)
-    fixed0[:nb] = True
     score0 = _regularity(P0, Q0, h0, nb)
     n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
     if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
@@ -304,21 +306,26 @@ def _annealed(loops, nb, size, opt, compiled, out):
     seen = [Q0]
     steps = int(ANNEAL_STEPS * min(1.0, len(Q0) / ANNEAL_FULL))
     kernels = get_kernels() if compiled else None  # the same runs, compiled
+    floor = (need, score0[2] - _RANGE_SLACK)  # worst element, edges in range
     for _ in range(ANNEAL_ROUNDS):
         start = best
+        if start is not out:  # a later round loses nothing against the mesh it starts from
+            floor = (max(need, start[0] - _REAL_GAIN), max(floor[1], best_score[2] - _RANGE_SLACK))
         _, Ps, Qs, hs, _ = start
-        ideal = ideal_valence(Ps, Qs, fixed0)
-        cheap = fixed0 & (ideal == 2) & _steep(Ps, Qs, hs, STEEP)
+        fixed = np.zeros(len(Ps), dtype=bool)  # the repairs of a kept mesh may add nodes
+        fixed[:nb] = True
+        ideal = ideal_valence(Ps, Qs, fixed)
+        cheap = fixed & (ideal == 2) & _steep(Ps, Qs, hs, STEEP)
         for seed in range(ANNEAL_SEEDS):
             t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
-            Q = count_anneal(Ps, Qs, fixed0, cheap, steps, seed, t0=t0, kernels=kernels)
+            Q = count_anneal(Ps, Qs, fixed, cheap, steps, seed, t0=t0, kernels=kernels)
             if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
                 continue
             seen.append(Q)
             if _valence_counts(Ps, Q, nb) >= best_score[:2]:
                 continue  # the repairs after smoothing add defects (pillows), seldom remove one
             try:
-                P, Q, h = _smoothed(Ps.copy(), Q, hs.copy(), fixed0, size, opt, compiled)
+                P, Q, h = _smoothed(Ps.copy(), Q, hs.copy(), fixed, size, opt, compiled)
             except MeshingError:
                 continue
             if _valence_counts(P, Q, nb) >= best_score[:2]:
@@ -329,10 +336,10 @@ def _annealed(loops, nb, size, opt, compiled, out):
                 if size.constant is None:
                     h = size(P)
                 worst = float(corner_jacobians(P, Q).min())
-            if worst < need:
+            if worst < floor[0]:
                 continue
             score = _regularity(P, Q, h, nb)
-            if score[0] >= score0[0] or score[1] > score0[1] or score[2] < score0[2] - _RANGE_SLACK:
+            if score[0] >= score0[0] or score[1] > score0[1] or score[2] < floor[1]:
                 continue
             if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
                 best, best_score = (worst, P, Q, h, split), score
