@@ -63,6 +63,8 @@ _PUBLIC = (
     "shepard_charges",
     "locate_linear",
     "minmax_sweep",
+    "minmax_smooth",
+    "worst_corner",
     "count_anneal",
 )
 

@@ -1960,6 +1960,39 @@ def _l_gain(d, mv):
 
 
 @nb.njit(cache=True)
+def _l_cost(fix, cheap, v, x):
+    """Reference: ``_Topo.cost`` (the boundary trade's cost of deviation ``x``, times four)."""
+    if x == 1 and cheap[v]:
+        return 1
+    if fix[v]:
+        return 4 * x * x
+    return 4 if x != 0 else 0
+
+
+@nb.njit(cache=True)
+def _l_tgain(d, mv, fix, cheap, trade):
+    """Reference: ``_Topo.gain``, priced as the boundary trade's ``cost`` when ``trade``."""
+    if not trade:
+        return _l_gain(d, mv)
+    if mv[0] == 0:
+        g = 0
+        for v in (mv[11], mv[12]):
+            g += _l_cost(fix, cheap, v, d[v] - 1) - _l_cost(fix, cheap, v, d[v])
+        for v in (mv[13], mv[14]):
+            g += _l_cost(fix, cheap, v, d[v] + 1) - _l_cost(fix, cheap, v, d[v])
+        return g
+    b = mv[3]
+    dd = mv[5]
+    return (
+        _l_cost(fix, cheap, b, d[b] - 1)
+        + _l_cost(fix, cheap, dd, d[dd] - 1)
+        - _l_cost(fix, cheap, b, d[b])
+        - _l_cost(fix, cheap, dd, d[dd])
+        - 8
+    )
+
+
+@nb.njit(cache=True)
 def _l_nodes(quads, ks, nk, buf, n):
     """Reference: ``_nodes_of``: appends the nodes of quads ``ks`` (repeats kept)."""
     for r in range(nk):
@@ -2050,7 +2083,9 @@ def _l_apply(quads, inc, cnt, d, val, alive, P, fix, cg, mv, log, flog, nlog, to
 
 
 @nb.njit(cache=True)
-def _l_best_at(quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes):
+def _l_best_at(
+    quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes, cheap, trade
+):
     """Reference: ``_best_at``. Returns ``(gain, moves, nodes, ok)``; no move: ``moves == 0``.
 
     The best moves go to ``bmv``, the nodes of the quads they touch to
@@ -2072,7 +2107,7 @@ def _l_best_at(quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, 
     bn = 0
     for r in range(nc):
         mv = cand[r]
-        g1 = _l_gain(d, mv)
+        g1 = _l_tgain(d, mv, fix, cheap, trade)
         if g1 > slack or (nbest > 0 and g1 >= bg and g1 < 0):
             continue
         nb0 = _l_move_nodes(quads, inc, cnt, mv, before, 0)
@@ -2094,7 +2129,7 @@ def _l_best_at(quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, 
             nc2 = _l_moves(quads, inc, cnt, val, fix, alive, t1, nt1, cand2)
             for r2 in range(nc2):
                 mv2 = cand2[r2]
-                g2 = _l_gain(d, mv2)
+                g2 = _l_tgain(d, mv2, fix, cheap, trade)
                 if g1 + g2 >= 0 or (nfound > 0 and g1 + g2 >= fg):
                     continue
                 cnodes[:nb0] = before[:nb0]
@@ -2149,8 +2184,11 @@ def _l_grow(quads, inc, cnt, nodes, mark, stamp):
 
 
 @nb.njit(cache=True)
-def lookahead(P, quads, val, ideal, fix, cg, max_passes, slack, extra):
+def lookahead(P, quads, val, ideal, fix, cg, max_passes, slack, extra, cheap, trade):
     """Reference: ``_lookahead.lookahead_cleanup`` on the patch ``quads`` (changed in place).
+
+    With ``trade``, the passes of ``_lookahead.boundary_trade``: the moves priced
+    by ``_Topo.cost`` (``cheap`` its nodes where one quad too many costs a quarter).
 
     ``P`` (moved by collapses) and ``val`` (global valences) are changed in
     place too. Returns ``(ok, alive)``: ``alive`` flags the quads that were
@@ -2207,8 +2245,9 @@ def lookahead(P, quads, val, ideal, fix, cg, max_passes, slack, extra):
             if fix[v] or d[v] == 0 or cnt[v] != val[v]:
                 continue
             g, nmv, nn, ok = _l_best_at(
-                quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes
-            )
+                quads, inc, cnt, d, val, alive, P, fix, cg, slack, v, log, flog, bmv, bnodes,
+                cheap, trade,
+            )  # fmt: skip
             if not ok:
                 return False, alive
             if nmv > 0:
@@ -2419,6 +2458,81 @@ def minmax_sweep(P, nodes, stars, pad, at, step0, tau, dirs, halvings, tries, ga
                 moved = True
             step *= 0.5
     return moved
+
+
+@nb.njit(cache=True)
+def worst_corner(P, quads):
+    """Reference: ``_geom2d.corner_jacobians(P, quads).min()``, the same arithmetic."""
+    m = np.inf
+    for q in range(quads.shape[0]):
+        for c in range(4):
+            o = quads[q, c]
+            n = quads[q, (c + 1) % 4]
+            p = quads[q, (c + 3) % 4]
+            e1x = P[n, 0] - P[o, 0]
+            e1y = P[n, 1] - P[o, 1]
+            e2x = P[p, 0] - P[o, 0]
+            e2y = P[p, 1] - P[o, 1]
+            cr = e1x * e2y - e1y * e2x
+            den = math.hypot(e1x, e1y) * math.hypot(e2x, e2y)
+            s = cr / den if den != 0.0 else -1.0  # numpy: inf or nan, then -1
+            if not np.isfinite(s):
+                s = -1.0
+            if s < m:
+                m = s
+    return m
+
+
+@nb.njit(cache=True)
+def minmax_smooth(
+    P, nodes, stars, pad, at, step0, col_node, col_star, col_k, rq, from_best, taus, tau_ptr,
+    dirs, halvings, tries, gain, sweeps, stall, min_gain, bound, left,
+):  # fmt: skip
+    """Reference: the sweeps of ``_worst._minmax_smooth`` after its colouring; ``P`` is not moved.
+
+    The colours are flattened: colour ``i`` has the nodes ``nodes[col_node[i]:col_node[i + 1]]``
+    and stars of ``col_k[i]`` quads from ``col_star[i]`` (rows of ``stars``, ``pad``,
+    ``at``). Each colour's sweep is :func:`minmax_sweep`, the region's worst corner
+    :func:`worst_corner` (of quads ``rq``). Returns ``(points, work left)``.
+    """
+    best_w = worst_corner(P, rq)
+    best_p = P.copy()
+    cur = P.copy()
+    ncol = col_k.shape[0]
+    for s in range(from_best.shape[0]):
+        cur[:] = best_p if from_best[s] else P
+        for t in range(tau_ptr[s], tau_ptr[s + 1]):
+            tau = taus[t]
+            stalled = 0
+            for _ in range(sweeps):
+                moved = False
+                for i in range(ncol):
+                    if left <= 0:
+                        break
+                    a, b = col_node[i], col_node[i + 1]
+                    c = b - a
+                    k = col_k[i]
+                    r0 = col_star[i]
+                    left -= c
+                    st = stars[r0 : r0 + c * k].reshape((c, k, 4))
+                    pd = pad[r0 : r0 + c * k].reshape((c, k))
+                    at_i = at[r0 : r0 + c * k].reshape((c, k, 4))
+                    if minmax_sweep(
+                        cur, nodes[a:b], st, pd, at_i, step0[a:b], tau, dirs, halvings, tries, gain
+                    ):
+                        moved = True
+                w = worst_corner(cur, rq)
+                stalled = 0 if w > best_w + min_gain else stalled + 1
+                if w > best_w:
+                    best_w = w
+                    best_p[:] = cur
+                if w >= bound:
+                    return cur, left
+                if left <= 0:
+                    return best_p, left
+                if not moved or stalled == stall:
+                    break
+    return best_p, left
 
 
 @nb.njit(cache=True)

@@ -403,15 +403,22 @@ def _quads_back(t: _Topo, quads) -> np.ndarray:
     return out[keep]
 
 
-def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch, extra=None):
-    """``lookahead_cleanup`` by the kernel, or None if a node outgrew its slots."""
+def _lookahead_kernel(
+    kernels, P, quads, fixed, max_passes, guard, ideal, patch, extra=None, cheap=None
+):
+    """``lookahead_cleanup`` by the kernel, or None if a node outgrew its slots.
+
+    ``cheap``: ``boundary_trade``'s passes instead, with its costs.
+    """
     extra = _EXTRA if extra is None else extra
+    trade = cheap is not None
+    cheap = np.zeros(len(P), dtype=bool) if cheap is None else np.asarray(cheap, dtype=bool)
     Pk = np.ascontiguousarray(P, dtype=np.float64).copy()
     lq = np.ascontiguousarray(quads[patch])
     val = np.bincount(quads.ravel(), minlength=len(P)).astype(np.int64)
     fix = np.ascontiguousarray(fixed, dtype=bool)
     ok, alive = kernels.lookahead(
-        Pk, lq, val, ideal, fix, float(np.cos(guard)), max_passes, _SLACK, extra
+        Pk, lq, val, ideal, fix, float(np.cos(guard)), max_passes, _SLACK, extra, cheap, trade
     )
     if not ok:
         return None
@@ -422,7 +429,9 @@ def _lookahead_kernel(kernels, P, quads, fixed, max_passes, guard, ideal, patch,
     return Pk, out[keep]
 
 
-def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUARD):
+def boundary_trade(
+    P, quads, fixed, h, max_passes: int = 8, guard: float = _GUARD, compiled: bool = False
+):
     """The look-ahead once more, pricing defects as the regularity count does.
 
     On the coarse side of a steep grading (a flat boundary node with a mesh
@@ -440,9 +449,11 @@ def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUAR
     5s into a 6. The fine side is left alone: there the user asked for
     resolution (and on the 1 × 0.3 strip the trade there too gave the same
     count with fewer edges in range). Only the quads within ``_RINGS`` rings
-    of the irregular free nodes within two rings of the boundary are loaded
-    (reference Python only). A face without such a node is returned as it is.
-    ``h``: the requested size at the nodes. Returns ``P, quads``.
+    of the irregular free nodes within two rings of the boundary are loaded.
+    A face without such a node is returned as it is. ``h``: the requested size
+    at the nodes. ``compiled``: the passes in the look-ahead's kernel
+    (``_kernels_nb.lookahead`` with these costs; the same ``P`` and quads), this
+    reference if a node outgrows the kernel's slots. Returns ``P, quads``.
     """
     P = np.array(P, dtype=np.float64, copy=True)
     quads = np.asarray(quads, dtype=np.int64)
@@ -460,6 +471,13 @@ def boundary_trade(P, quads, fixed, h, max_passes: int = 8, guard: float = _GUAR
         return P, quads
     # a node far from the boundary is passed as regular, so it seeds no patch
     patch = _patch(quads, fixed, np.where(seeds | fixed, ideal, val))
+    kernels = get_kernels() if compiled else None
+    if kernels is not None:
+        got = _lookahead_kernel(
+            kernels, P, quads, fixed, max_passes, guard, ideal, patch, cheap=cheap
+        )
+        if got is not None:
+            return got
     t = _Topo(P, quads, fixed, guard, patch, ideal, cheap=cheap)
     _passes(t, max_passes)
     return P, _quads_back(t, quads)

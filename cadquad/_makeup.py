@@ -180,7 +180,7 @@ def make_up(
     if len(bad):
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
     if trade and swaps and lookahead:
-        P, quads = boundary_trade(P, quads, fixed, h, guard=guard)
+        P, quads = boundary_trade(P, quads, fixed, h, guard=guard, compiled=compiled)
     n = len(P)
     used = np.zeros(n, dtype=bool)
     used[quads.ravel()] = True

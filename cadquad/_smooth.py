@@ -31,6 +31,8 @@ only accepts decrease. Boundary nodes never move.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ._errors import MeshingError
@@ -43,6 +45,14 @@ _NEAR_FLAT = 0.05  # a node with a corner below this is pushed off the barrier f
 _GROW_STEPS = 30
 
 
+@lru_cache(maxsize=64)
+def _priorities(n: int) -> np.ndarray:
+    """``color_nodes``' seeded permutation of ``n`` nodes (read-only, made once per ``n``)."""
+    prio = np.random.default_rng(12345).permutation(n).astype(np.int64)
+    prio.flags.writeable = False
+    return prio
+
+
 def color_nodes(quads: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
     """Split the free nodes into sets of which no two share a quad (Luby rounds).
 
@@ -50,7 +60,7 @@ def color_nodes(quads: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
     the smoothed mesh, is deterministic.
     """
     n = len(free)
-    prio = np.random.default_rng(12345).permutation(n).astype(np.int64)
+    prio = _priorities(n)
     remaining = free.copy()
     colors = []
     flat = quads.ravel()

@@ -235,8 +235,11 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None, pattern=No
     region = np.unique(np.concatenate([qid[ptr[v] : ptr[v + 1]] for v in nodes]))
     mask = np.zeros(n, dtype=bool)
     mask[nodes] = True
-    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(quads, mask) if len(c)]
     rq = quads[region]
+    # the quads at the free nodes (``rq``) are all that colours them: the same colours
+    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(rq, mask) if len(c)]
+    if work.kern is not None:
+        return _minmax_compiled(P, colours, rq, bound, work, schedules or _SCHEDULES, pattern)
     best = (float(corner_jacobians(P, rq).min()), P.copy())
     start = P
     for from_best, schedule in schedules or _SCHEDULES:
@@ -262,6 +265,35 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None, pattern=No
     return best[1]
 
 
+def _minmax_compiled(P, colours, rq, bound, work, schedules, pattern):
+    """:func:`_minmax_smooth`'s sweeps in one call of ``_kernels_nb.minmax_smooth``.
+
+    The same sweeps, node moves and work as the loop above (each colour's
+    pattern search is ``minmax_sweep``, the worst corner computed as
+    ``corner_jacobians`` does), without a Python round trip per colour and sweep.
+    """
+    halvings, gain = pattern or (_HALVINGS, _GAIN)
+    count = np.array([len(c.nodes) for c in colours], dtype=np.int64)
+    k = np.array([c.stars.shape[1] for c in colours], dtype=np.int64)
+    col_node = np.concatenate([[0], np.cumsum(count)])
+    col_star = np.concatenate([[0], np.cumsum(count * k)[:-1]])
+    taus = np.array([t for _, sched in schedules for t in sched], dtype=np.float64)
+    tau_ptr = np.concatenate([[0], np.cumsum([len(sched) for _, sched in schedules])])
+    from_best = np.array([b for b, _ in schedules], dtype=np.bool_)
+    out, work.left = work.kern.minmax_smooth(
+        P,
+        np.concatenate([c.nodes for c in colours]).astype(np.int64, copy=False),
+        np.concatenate([c.stars.reshape(-1, 4) for c in colours]),
+        np.concatenate([c.pad.reshape(-1) for c in colours]),
+        np.concatenate([c.at.reshape(-1, 4) for c in colours]),
+        np.concatenate([c.step0 for c in colours]),
+        col_node.astype(np.int64), col_star.astype(np.int64), k,
+        np.ascontiguousarray(rq, dtype=np.int64), from_best, taus, tau_ptr.astype(np.int64),
+        _DIR, halvings, _TRIES, gain, _SWEEPS, _STALL, _GAIN, float(bound), float(work.left),
+    )  # fmt: skip
+    return out
+
+
 def _flat_fixed_corners(P, quads, fixed, sj, bound):
     """Quads with an obtuse corner under ``bound`` at a fixed node (no motion splits it)."""
     Q = P[quads]
@@ -278,11 +310,11 @@ def _sharp_doublets(P, quads, fixed, bound):
     better in one quad, if the whole angle is not blunter than 120° (``sin θ``
     then beats ``sin θ/2``). Returns ``(node, quad, quad)`` triples.
     """
-    v = quads.ravel()
-    cnt = np.bincount(v, minlength=len(P))
+    ptr, qid = _stars(quads, len(P))
+    cnt = np.diff(ptr)
     out = []
     for b in np.flatnonzero(fixed & (cnt == 2)):
-        q = np.flatnonzero((quads == b).any(1))
+        q = qid[ptr[b] : ptr[b + 1]]  # its two quads, in order (as a scan of ``quads``)
         theta = 0.0
         for k in q:
             c = int(np.flatnonzero(quads[k] == b)[0])
@@ -373,12 +405,16 @@ def _polished(P, quads, fixed, bound, work):
     return P, float(corner_jacobians(P, quads).min())
 
 
-def _swapped(P, quads, fixed, bound):
-    """Valence swaps (``_swap``) on the edges at the nodes of the quads under ``bound``."""
-    bad = corner_jacobians(P, quads).min(1) < bound
+def _swapped(P, quads, fixed, bound, compiled=False, sj=None):
+    """Valence swaps (``_swap``) on the edges at the nodes of the quads under ``bound``.
+
+    ``compiled``: each pass in ``_kernels_nb.swap_pass`` (the same swaps);
+    ``sj`` the corner scaled Jacobians if known.
+    """
+    bad = (corner_jacobians(P, quads) if sj is None else sj).min(1) < bound
     near = np.zeros(len(P), dtype=bool)
     near[quads[bad].ravel()] = True
-    return swap_edges(P, quads, fixed, near=near)
+    return swap_edges(P, quads, fixed, near=near, compiled=compiled)
 
 
 def _swap_candidates(quads, bad):
@@ -617,13 +653,13 @@ def improve_worst(P, quads, h, n_fixed, bound, sj=None, compiled=False):
     # its lone flat boundary corners pillowed (then swaps); each min-max
     # smoothed, the one with the best worst corner kept (ties: the plainer)
     cands = [(P, quads, h, fixed)]
-    Q2 = _swapped(P, quads, fixed, bound)
+    Q2 = _swapped(P, quads, fixed, bound, kern is not None, sj)
     if not np.array_equal(Q2, quads):
         cands.append((P, Q2, h, fixed))
     flat = _flat_fixed_corners(P, quads, fixed, sj, bound)
     if len(flat):
         P3, Q3, h3, f3 = pillow(P, quads, h, fixed, flat)
-        cands.append((P3, _swapped(P3, Q3, f3, bound), h3, f3))
+        cands.append((P3, _swapped(P3, Q3, f3, bound, kern is not None), h3, f3))
     doublets = _sharp_doublets(P, quads, fixed, bound)
     if doublets:
         split = _split_doublets(P, quads, h, fixed, doublets)

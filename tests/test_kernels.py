@@ -454,3 +454,33 @@ def test_anneal_dispatch_uses_the_kernel(monkeypatch):
     ref = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=False)
     np.testing.assert_array_equal(m.quads, ref.quads)
     np.testing.assert_array_equal(m.points, ref.points)
+
+
+def test_boundary_trade_kernel_matches_reference():
+    """``boundary_trade(compiled=True)`` (the look-ahead kernel with the trade's costs)
+    gives the reference's nodes and quads on graded faces, and trades on some of them."""
+    from shapely.geometry import box
+
+    from cadquad._lookahead import boundary_trade
+
+    faces = [(box(0, 0, 1, 0.3), lambda p: 0.03 + 0.3 * np.asarray(p)[:, 1])]
+    faces += [(box(0, 0, 1, 0.4), lambda p: 0.04 + 0.2 * np.asarray(p)[:, 1])]
+    faces += [
+        (CATALOGUE[n].geometry, CATALOGUE[n].size)
+        for n in ("rail_coarse", "l_bracket", "rotated_squares_graded_coarse")
+    ]
+    traded = 0
+    for geom, size in faces:
+        sf = as_size_function(size)
+        for poly in parse_geometry(geom):
+            loops = discretize_domain(poly, sf, np.deg2rad(30)).loops
+            P, Q, h = split_loops(loops, sf)
+            fixed = np.zeros(len(P), dtype=bool)
+            fixed[: sum(len(lp) for lp in loops)] = True
+            P, Q, h, fixed = make_up(P, Q, h, fixed)
+            Pa, Qa = boundary_trade(P, Q, fixed, h, compiled=False)
+            Pb, Qb = boundary_trade(P, Q, fixed, h, compiled=True)
+            np.testing.assert_array_equal(Qa, Qb)
+            np.testing.assert_array_equal(Pa, Pb)
+            traded += Qa.shape != Q.shape or bool((Qa != Q).any())
+    assert traded >= 2, traded  # the strips at least
