@@ -2390,9 +2390,13 @@ def _pairwise_sum(a, n):
 @nb.njit(cache=True)
 def _star_soft_min(P, star, pad, at, x, y, tau, sj):
     """Reference: ``_worst._soft_min`` of one star (``K`` quads) with its node at ``(x, y)``."""
+    return _star_soft_min_in(P, star, pad, at, x, y, tau, sj, np.empty(4), np.empty(4))
+
+
+@nb.njit(cache=True)
+def _star_soft_min_in(P, star, pad, at, x, y, tau, sj, qx, qy):
+    """:func:`_star_soft_min` with its corner buffers ``qx``, ``qy`` (4,) given."""
     K = star.shape[0]
-    qx = np.empty(4)
-    qy = np.empty(4)
     m = np.inf
     for k in range(K):
         for c in range(4):
@@ -2431,11 +2435,13 @@ def minmax_sweep(P, nodes, stars, pad, at, step0, tau, dirs, halvings, tries, ga
     """
     D = dirs.shape[0]
     sj = np.empty(4 * stars.shape[1])
+    qx = np.empty(4)
+    qy = np.empty(4)
     moved = False
     for i in range(nodes.shape[0]):
         v = nodes[i]
         star, pd, a = stars[i], pad[i], at[i]
-        cur = _star_soft_min(P, star, pd, a, P[v, 0], P[v, 1], tau, sj)
+        cur = _star_soft_min_in(P, star, pd, a, P[v, 0], P[v, 1], tau, sj, qx, qy)
         step = step0[i]
         for _ in range(halvings):
             for _ in range(tries):
@@ -2447,7 +2453,7 @@ def minmax_sweep(P, nodes, stars, pad, at, step0, tau, dirs, halvings, tries, ga
                 for d in range(D):
                     x = x0 + step * dirs[d, 0]
                     y = y0 + step * dirs[d, 1]
-                    val = _star_soft_min(P, star, pd, a, x, y, tau, sj)
+                    val = _star_soft_min_in(P, star, pd, a, x, y, tau, sj, qx, qy)
                     if d == 0 or val > best:  # np.argmax: the first of the best
                         best, bx, by = val, x, y
                 if not best > cur + gain:

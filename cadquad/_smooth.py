@@ -167,8 +167,8 @@ def smooth_points(
                 P, quads, h, cnodes, cptr, ptr, inc, size_weight, tol, free, active,
                 it, stop, _EPS_TANGLE, _EPS_FLAT,
             )  # fmt: skip
-            if done:
-                break
+            if done or it >= iterations:
+                break  # (the last sweep's h would go unused: ``h`` is not returned)
             if variable:
                 h[free] = size(P[free])
         return P

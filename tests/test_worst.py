@@ -177,6 +177,40 @@ def test_the_pattern_search_kernel_makes_the_reference_s_moves(seed):
     assert np.array_equal(Pr, Pk)
 
 
+@pytest.mark.parametrize("name", ["l_bracket_coarse", "coastline_coarse", "gear_coarse"])
+def test_the_min_max_smoothing_kernel_makes_the_reference_s_moves(name):
+    """``_minmax_smooth`` through ``_kernels_nb.minmax_smooth`` (every sweep in one call)
+    against its numpy loop: the same points and the same work spent, with a work cap that
+    runs out mid-way too; and ``worst_corner`` is ``corner_jacobians(...).min()``."""
+    from cadquad._geom2d import corner_jacobians
+    from cadquad._kernels import get_kernels
+    from cadquad._worst import _FINE, _QUICK, _minmax_smooth, _Work
+
+    kern = get_kernels()
+    if kern is None:
+        pytest.skip("numba is not installed")
+    d = CATALOGUE[name]
+    mesh = cadquad.mesh(d.geometry, size=d.size, worst_pass=False)
+    P, Q = np.ascontiguousarray(mesh.points[:, :2]), mesh.quads.astype(np.int64)
+    fixed = np.asarray(mesh.boundary, dtype=bool)
+    assert kern.worst_corner(P, Q) == float(corner_jacobians(P, Q).min())
+    bad = np.argsort(corner_jacobians(P, Q).min(1))[:6]
+    moved = 0
+    for bound, cap, schedules, pattern in [
+        (0.99, np.inf, None, None),  # out of reach: every schedule runs
+        (0.99, 150.0, None, None),  # the cap runs out
+        (0.99, np.inf, _QUICK, _FINE),
+        (float(corner_jacobians(P, Q).min()) + 0.01, np.inf, None, None),  # stops at the bound
+    ]:
+        wr, wk = _Work(cap), _Work(cap, kern)
+        Pr = _minmax_smooth(P, Q, fixed, bad, bound, wr, schedules, pattern)
+        Pk = _minmax_smooth(P, Q, fixed, bad, bound, wk, schedules, pattern)
+        np.testing.assert_array_equal(Pr, Pk)
+        assert wr.left == wk.left
+        moved += bool((Pr != P).any())
+    assert moved >= 3
+
+
 def test_the_pipeline_s_pass_gives_the_same_mesh_with_and_without_the_kernel(monkeypatch):
     """``rect_hole_coarse`` (under its bound before the pass): compiled and numpy alike."""
     from cadquad._kernels import get_kernels
@@ -185,13 +219,13 @@ def test_the_pipeline_s_pass_gives_the_same_mesh_with_and_without_the_kernel(mon
     if kern is None:
         pytest.skip("numba is not installed")
     calls = []
-    sweep = kern.minmax_sweep
+    smooth = kern.minmax_smooth  # the sweeps of _minmax_smooth, minmax_sweep per colour
 
     def counted(*args):
         calls.append(len(args[1]))
-        return sweep(*args)
+        return smooth(*args)
 
-    monkeypatch.setattr(kern, "minmax_sweep", counted)
+    monkeypatch.setattr(kern, "minmax_smooth", counted)
     d = CATALOGUE["rect_hole_coarse"]
     fast = cadquad.mesh(d.geometry, size=d.size, compiled=True)
     assert calls  # the pass ran, through the kernel
