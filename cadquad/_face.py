@@ -391,7 +391,7 @@ def _variants(loops, nb, size, opt, compiled, single=False):
     weights = [opt.split.weights]
     weights += [w for w in opt.retry_weights if w != weights[0] and not single]
     best, first_error = None, None
-    lattices = {}
+    lattices, made = {}, {}
     bound = face_bound(loops)
     good_enough = min(opt.retry_quality, bound + opt.retry_margin)
     for w, g in ((w, g) for w in weights for g in guards):
@@ -399,7 +399,9 @@ def _variants(loops, nb, size, opt, compiled, single=False):
             break
         split = replace(opt.split, flat_angle_guard=g, weights=w)
         try:
-            P, quads, h = _pipeline(loops, nb, size, replace(opt, split=split), compiled, lattices)
+            P, quads, h = _pipeline(
+                loops, nb, size, replace(opt, split=split), compiled, lattices, made
+            )
         except MeshingError as exc:
             first_error = first_error or exc
             continue
@@ -458,10 +460,31 @@ def _sharp_tips(loops, tip_angle):
     return out, tips
 
 
-def _pipeline(loops, nb, size, opt, compiled, lattices=None):
-    """Split, make up, smooth and repair one face (see the module docstring)."""
+def _pipeline(loops, nb, size, opt, compiled, lattices=None, made=None):
+    """Split, make up, smooth and repair one face (see the module docstring).
+
+    ``made``: a dict for the variants of one face (``_variants``): a variant whose
+    split is another's, to the bit, with the same guard, gets that variant's mesh
+    (or error) without the make-up and smoothing again (they depend on nothing else).
+    """
     split_input, tips = _sharp_tips(loops, opt.tip_angle) if opt.tip_angle > 0 else (loops, [])
     P, quads, h = split_loops(split_input, size, opt.split, compiled=compiled, lattices=lattices)
+    if made is None:
+        return _after_split(loops, nb, size, opt, compiled, P, quads, h, tips)
+    key = (P.shape, P.tobytes(), quads.shape, quads.tobytes(), h.tobytes())
+    key += (opt.split.flat_angle_guard,)
+    if key not in made:
+        try:
+            made[key] = _after_split(loops, nb, size, opt, compiled, P, quads, h, tips)
+        except MeshingError as exc:
+            made[key] = exc
+    if isinstance(made[key], MeshingError):
+        raise made[key]
+    return made[key]
+
+
+def _after_split(loops, nb, size, opt, compiled, P, quads, h, tips):
+    """:func:`_pipeline` after the split: the tips back, make-up, smoothing and repair."""
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:nb] = True
     if tips:
