@@ -350,3 +350,35 @@ def test_incremental_hole_joins_equal_scoring_every_hole_every_round(seed, monke
         np.testing.assert_array_equal(x, y)
     np.testing.assert_array_equal(a.quads, b.quads)
     assert len(plate.interiors) >= 4
+
+
+def test_a_variant_with_another_s_split_reuses_its_mesh(monkeypatch):
+    """Variants whose split is the same to the bit (the weights of eq. (1) often change no
+    line on a small face) are made up and smoothed once; the mesh is the one made without
+    the reuse."""
+    from domains import CATALOGUE
+
+    calls = {"pipeline": 0, "after": 0}
+    pipeline, after = face_mod._pipeline, face_mod._after_split
+
+    def counted_pipeline(*args, **kw):
+        calls["pipeline"] += 1
+        return pipeline(*args, **kw)
+
+    def counted_after(*args, **kw):
+        calls["after"] += 1
+        return after(*args, **kw)
+
+    def no_reuse(loops, nb, size, opt, compiled, lattices=None, made=None):
+        return pipeline(loops, nb, size, opt, compiled, lattices)
+
+    for name in ["rect_hole_coarse", "rail_coarse"]:
+        d = CATALOGUE[name]
+        monkeypatch.setattr(face_mod, "_pipeline", counted_pipeline)
+        monkeypatch.setattr(face_mod, "_after_split", counted_after)
+        fast = cadquad.mesh(d.geometry, size=d.size)
+        monkeypatch.setattr(face_mod, "_pipeline", no_reuse)
+        monkeypatch.setattr(face_mod, "_after_split", after)
+        ref = cadquad.mesh(d.geometry, size=d.size)
+        assert np.array_equal(fast.quads, ref.quads) and np.array_equal(fast.points, ref.points)
+    assert calls["after"] < calls["pipeline"], calls  # some variant was not made again
