@@ -65,6 +65,7 @@ _PUBLIC = (
     "minmax_sweep",
     "minmax_smooth",
     "worst_corner",
+    "color_rounds",
     "count_anneal",
 )
 

@@ -2542,6 +2542,47 @@ def minmax_smooth(
 
 
 @nb.njit(cache=True)
+def color_rounds(quads, free, prio, rounds):
+    """Reference: ``_smooth.color_nodes`` (Luby rounds); ``(nodes, ptr, done)``.
+
+    Colour ``c`` is ``nodes[ptr[c]:ptr[c + 1]]`` (ascending); ``done`` is False
+    when ``rounds`` did not colour every free node.
+    """
+    n = free.shape[0]
+    remaining = free.copy()
+    left = 0
+    for v in range(n):
+        if remaining[v]:
+            left += 1
+    nodes = np.empty(left, dtype=np.int64)
+    ptr = np.zeros(rounds + 1, dtype=np.int64)
+    p = np.empty(n, dtype=np.int64)
+    nodemax = np.empty(n, dtype=np.int64)
+    k = 0
+    c = 0
+    while c < rounds:
+        if left == 0:
+            return nodes, ptr[: c + 1], True
+        for v in range(n):
+            p[v] = prio[v] if remaining[v] else -1
+            nodemax[v] = -1
+        for q in range(quads.shape[0]):
+            m = max(max(p[quads[q, 0]], p[quads[q, 1]]), max(p[quads[q, 2]], p[quads[q, 3]]))
+            for i in range(4):
+                if m > nodemax[quads[q, i]]:
+                    nodemax[quads[q, i]] = m
+        for v in range(n):
+            if remaining[v] and p[v] == nodemax[v]:
+                nodes[k] = v
+                k += 1
+                remaining[v] = False
+                left -= 1
+        c += 1
+        ptr[c] = k
+    return nodes, ptr[: c + 1], left == 0
+
+
+@nb.njit(cache=True)
 def _py_hypot(a, b, v312):
     """CPython's ``math.hypot(a, b)`` to the last bit (``vector_norm`` in ``mathmodule.c``).
 

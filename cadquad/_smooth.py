@@ -53,14 +53,22 @@ def _priorities(n: int) -> np.ndarray:
     return prio
 
 
-def color_nodes(quads: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
+def color_nodes(quads: np.ndarray, free: np.ndarray, kern=None) -> list[np.ndarray]:
     """Split the free nodes into sets of which no two share a quad (Luby rounds).
 
     Priorities come from a seeded permutation, so the colouring, and hence
-    the smoothed mesh, is deterministic.
+    the smoothed mesh, is deterministic. ``kern``: the compiled kernels, whose
+    ``color_rounds`` makes the same rounds (integers only: the same colours).
     """
     n = len(free)
     prio = _priorities(n)
+    if kern is not None:
+        q = np.ascontiguousarray(quads, dtype=np.int64)
+        f = np.ascontiguousarray(free, dtype=np.bool_)
+        nodes, ptr, done = kern.color_rounds(q, f, prio, 1000)
+        if not done:
+            raise MeshingError("internal: node colouring did not finish")  # pragma: no cover
+        return [nodes[ptr[c] : ptr[c + 1]] for c in range(len(ptr) - 1)]
     remaining = free.copy()
     colors = []
     flat = quads.ravel()
@@ -139,12 +147,12 @@ def smooth_points(
     if not free.any() or not len(quads):
         return P
     h = np.asarray(sizes, dtype=np.float64).copy()
-    colors = color_nodes(quads, free)
     kern = None
     if compiled is None or compiled:
         from ._kernels import get_kernels
 
         kern = get_kernels()
+    colors = color_nodes(quads, free, kern)
     if kern is not None:
         # node -> incident quads (ascending), the order the reference sums in
         flat = quads.ravel()

@@ -237,7 +237,7 @@ def _minmax_smooth(P, quads, fixed, bad, bound, work, schedules=None, pattern=No
     mask[nodes] = True
     rq = quads[region]
     # the quads at the free nodes (``rq``) are all that colours them: the same colours
-    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(rq, mask) if len(c)]
+    colours = [_Colour(c, quads, ptr, qid, P) for c in color_nodes(rq, mask, work.kern) if len(c)]
     if work.kern is not None:
         return _minmax_compiled(P, colours, rq, bound, work, schedules or _SCHEDULES, pattern)
     best = (float(corner_jacobians(P, rq).min()), P.copy())
