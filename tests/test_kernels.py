@@ -484,3 +484,30 @@ def test_boundary_trade_kernel_matches_reference():
             np.testing.assert_array_equal(Pa, Pb)
             traded += Qa.shape != Q.shape or bool((Qa != Q).any())
     assert traded >= 2, traded  # the strips at least
+
+
+def test_colouring_kernel_gives_the_reference_s_colours():
+    """``color_nodes`` through ``color_rounds``: the same colours, in the same order,
+    on random quads (nodes in no quad left out) and on a mesh."""
+    from cadquad._smooth import color_nodes
+
+    kern = get_kernels()
+    rng = np.random.default_rng(3)
+    cases = []
+    for _ in range(200):
+        n = int(rng.integers(4, 200))
+        Q = rng.integers(0, n, size=(int(rng.integers(1, 150)), 4))
+        used = np.zeros(n, dtype=bool)
+        used[Q.ravel()] = True
+        cases.append((Q, used & (rng.random(n) < 0.7)))
+    loops, sf = _loops("gear_coarse")
+    P, Q, _ = split_loops(loops, sf)
+    free = np.ones(len(P), dtype=bool)
+    free[: sum(len(lp) for lp in loops)] = False
+    cases.append((Q, free))
+    for Q, free in cases:
+        a, b = color_nodes(Q, free), color_nodes(Q, free, kern)
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+    assert len(color_nodes(*cases[-1])) >= 3
