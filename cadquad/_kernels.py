@@ -63,6 +63,9 @@ _PUBLIC = (
     "shepard_charges",
     "locate_linear",
     "minmax_sweep",
+    "minmax_smooth",
+    "worst_corner",
+    "color_rounds",
     "count_anneal",
 )
 

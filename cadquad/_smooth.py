@@ -31,6 +31,8 @@ only accepts decrease. Boundary nodes never move.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from ._errors import MeshingError
@@ -43,14 +45,30 @@ _NEAR_FLAT = 0.05  # a node with a corner below this is pushed off the barrier f
 _GROW_STEPS = 30
 
 
-def color_nodes(quads: np.ndarray, free: np.ndarray) -> list[np.ndarray]:
+@lru_cache(maxsize=64)
+def _priorities(n: int) -> np.ndarray:
+    """``color_nodes``' seeded permutation of ``n`` nodes (read-only, made once per ``n``)."""
+    prio = np.random.default_rng(12345).permutation(n).astype(np.int64)
+    prio.flags.writeable = False
+    return prio
+
+
+def color_nodes(quads: np.ndarray, free: np.ndarray, kern=None) -> list[np.ndarray]:
     """Split the free nodes into sets of which no two share a quad (Luby rounds).
 
     Priorities come from a seeded permutation, so the colouring, and hence
-    the smoothed mesh, is deterministic.
+    the smoothed mesh, is deterministic. ``kern``: the compiled kernels, whose
+    ``color_rounds`` makes the same rounds (integers only: the same colours).
     """
     n = len(free)
-    prio = np.random.default_rng(12345).permutation(n).astype(np.int64)
+    prio = _priorities(n)
+    if kern is not None:
+        q = np.ascontiguousarray(quads, dtype=np.int64)
+        f = np.ascontiguousarray(free, dtype=np.bool_)
+        nodes, ptr, done = kern.color_rounds(q, f, prio, 1000)
+        if not done:
+            raise MeshingError("internal: node colouring did not finish")  # pragma: no cover
+        return [nodes[ptr[c] : ptr[c + 1]] for c in range(len(ptr) - 1)]
     remaining = free.copy()
     colors = []
     flat = quads.ravel()
@@ -129,12 +147,12 @@ def smooth_points(
     if not free.any() or not len(quads):
         return P
     h = np.asarray(sizes, dtype=np.float64).copy()
-    colors = color_nodes(quads, free)
     kern = None
     if compiled is None or compiled:
         from ._kernels import get_kernels
 
         kern = get_kernels()
+    colors = color_nodes(quads, free, kern)
     if kern is not None:
         # node -> incident quads (ascending), the order the reference sums in
         flat = quads.ravel()
@@ -157,8 +175,8 @@ def smooth_points(
                 P, quads, h, cnodes, cptr, ptr, inc, size_weight, tol, free, active,
                 it, stop, _EPS_TANGLE, _EPS_FLAT,
             )  # fmt: skip
-            if done:
-                break
+            if done or it >= iterations:
+                break  # (the last sweep's h would go unused: ``h`` is not returned)
             if variable:
                 h[free] = size(P[free])
         return P

@@ -455,3 +455,60 @@ def test_anneal_dispatch_uses_the_kernel(monkeypatch):
     ref = cadquad.mesh(box(0, 0, 1, 0.4), size=size, compiled=False)
     np.testing.assert_array_equal(m.quads, ref.quads)
     np.testing.assert_array_equal(m.points, ref.points)
+
+
+def test_boundary_trade_kernel_matches_reference():
+    """``boundary_trade(compiled=True)`` (the look-ahead kernel with the trade's costs)
+    gives the reference's nodes and quads on graded faces, and trades on some of them."""
+    from shapely.geometry import box
+
+    from cadquad._lookahead import boundary_trade
+
+    faces = [(box(0, 0, 1, 0.3), lambda p: 0.03 + 0.3 * np.asarray(p)[:, 1])]
+    faces += [(box(0, 0, 1, 0.4), lambda p: 0.04 + 0.2 * np.asarray(p)[:, 1])]
+    faces += [
+        (CATALOGUE[n].geometry, CATALOGUE[n].size)
+        for n in ("rail_coarse", "l_bracket", "rotated_squares_graded_coarse")
+    ]
+    traded = 0
+    for geom, size in faces:
+        sf = as_size_function(size)
+        for poly in parse_geometry(geom):
+            loops = discretize_domain(poly, sf, np.deg2rad(30)).loops
+            P, Q, h = split_loops(loops, sf)
+            fixed = np.zeros(len(P), dtype=bool)
+            fixed[: sum(len(lp) for lp in loops)] = True
+            P, Q, h, fixed = make_up(P, Q, h, fixed)
+            Pa, Qa = boundary_trade(P, Q, fixed, h, compiled=False)
+            Pb, Qb = boundary_trade(P, Q, fixed, h, compiled=True)
+            np.testing.assert_array_equal(Qa, Qb)
+            np.testing.assert_array_equal(Pa, Pb)
+            traded += Qa.shape != Q.shape or bool((Qa != Q).any())
+    assert traded >= 2, traded  # the strips at least
+
+
+def test_colouring_kernel_gives_the_reference_s_colours():
+    """``color_nodes`` through ``color_rounds``: the same colours, in the same order,
+    on random quads (nodes in no quad left out) and on a mesh."""
+    from cadquad._smooth import color_nodes
+
+    kern = get_kernels()
+    rng = np.random.default_rng(3)
+    cases = []
+    for _ in range(200):
+        n = int(rng.integers(4, 200))
+        Q = rng.integers(0, n, size=(int(rng.integers(1, 150)), 4))
+        used = np.zeros(n, dtype=bool)
+        used[Q.ravel()] = True
+        cases.append((Q, used & (rng.random(n) < 0.7)))
+    loops, sf = _loops("gear_coarse")
+    P, Q, _ = split_loops(loops, sf)
+    free = np.ones(len(P), dtype=bool)
+    free[: sum(len(lp) for lp in loops)] = False
+    cases.append((Q, free))
+    for Q, free in cases:
+        a, b = color_nodes(Q, free), color_nodes(Q, free, kern)
+        assert len(a) == len(b)
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
+    assert len(color_nodes(*cases[-1])) >= 3
