@@ -488,11 +488,12 @@ class Discretization:
         nearest its worst corner (within :data:`_MEND_NEAR` sizes, at most
         :data:`_MEND_MOST`, untied by the strips) are tried in turn with two more
         segments (every face's parity kept), the face alone first; the first that
-        lifts it to its bound and lowers no other face on the edge is kept, else the
-        one of those that lower none under both its bound and its own worst whose
-        worst face is best. A face on the edge that it would lower under that, a
-        strip of four edges (a groove's wall), is tried with two more segments on
-        its far side too. Returns the edges changed.
+        lifts it to its bound and lowers no other face on the edge under both that
+        face's bound and its own worst is kept. (Holding out for a change that lowers
+        no face at all cost as_nist_ctc_01 1.3 s of CPU, three more tries and a
+        remesh, for the same change in the end.) A face on the edge that it would
+        lower under that, a strip of four edges (a groove's wall), is tried with two
+        more segments on its far side too. Returns the edges changed.
         """
         edges = self.model.edges
         tied = self._tied()
@@ -512,7 +513,7 @@ class Discretization:
                 d = float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
                 if d <= _MEND_NEAR * float(edges[e].h.min()):
                     near.append((d, e, None))
-            done, second = False, None  # second: a change that lowers a face on it
+            done = False
             for _, e, _ in sorted(near)[:_MEND_MOST]:  # the face alone first
                 alone, _ = self._try((e,), lambda fid=fid: (remesh([fid]), False))
                 stale.add(fid)
@@ -530,36 +531,21 @@ class Discretization:
                         after = remesh(users)
                         if after is None or after[fid] < bound - 1e-9:
                             return None, False
-                        others = [f for f in users if f != fid]
-                        low = [f for f in others if after[f] < min(*before[f][:2]) - 1e-9]
-                        lower = any(after[f] < before[f][0] - 1e-9 for f in others)
-                        if not lower:
+                        low = [
+                            f for f in users if f != fid and after[f] < min(*before[f][:2]) - 1e-9
+                        ]
+                        if not low:
                             keep()
-                        return (low, lower, min(after.values())), not lower
+                        return low, not low
 
-                    got, done = self._try(es, judge)
+                    low, done = self._try(es, judge)
                     stale |= set(users)
-                    if got is None or done:
-                        continue
-                    low, _, least = got
-                    if not low and (second is None or least > second[0]):
-                        second = least, es, users
-                    elif low and len(es) == 1:  # a strip beyond the edge: its other side too
+                    if low and len(es) == 1:  # a strip beyond the edge: its other side too
                         across = [self._across(f, e) for f in low]
                         if None not in across and not set(across) & tied:
                             todo.append((e, *across))
                 if done:
                     break
-            if not done and second is not None:  # none lowers no face: the best that
-                _, es, users = second  # lowers none under its bound
-
-                def again(users=users):
-                    got = remesh(users)
-                    if got is not None:
-                        keep()
-                    return got, got is not None
-
-                _, done = self._try(es, again)
             if done:
                 stale -= set(users)
                 for b in es:
