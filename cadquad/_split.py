@@ -54,6 +54,13 @@ TWO_PI = 2.0 * np.pi
 #: fixed boundary nodes may not end as quad corners flatter than π minus this
 FLAT_ANGLE_GUARD = float(np.deg2rad(30.0))
 _BLOCK = 400_000  # candidate pairs scored per numpy pass (bounds memory)
+#: a corner where a hole touches another loop sharper than this gets a kite quad
+#: of its own (``_Splitter._pinch``): the tip's limit of ``_face`` (12°) is far
+#: below the right angles of a kite; a coarser corner is left to the splitter
+_PINCH_TIP = float(np.deg2rad(30.0))
+_PINCH_LEGS = 3.0
+#: boundary nodes of two loops this close (relative to the face's extent) are one point
+_SHARED = 1e-9
 #: score every hole against the whole merged loop every round (the definition the
 #: incremental update of ``_Splitter.merge_holes`` reproduces; for its test)
 _REFRESH_EVERY_ROUND = False
@@ -372,8 +379,7 @@ class _Splitter:
         (``_REFRESH_EVERY_ROUND``, for the test), at a cost linear in the
         holes instead of cubic (a plate with 100 holes: 78 s before).
         """
-        merged = loops[0]
-        holes = list(loops[1:])
+        merged, holes = self._join_touching(loops)
         if not holes:
             return merged
         # eq. (4)'s length scale: the outer loop's box, which holds every other node
@@ -426,6 +432,112 @@ class _Splitter:
                     states[k], merged, frame, h, (ea, eb), seg, (ia, stale), grown, rows, old_a[k]
                 )
         return merged
+
+    def _join_touching(self, loops: list[np.ndarray]):
+        """Join the loops that share a node with no bridge: ``(merged, holes)`` left.
+
+        A hole tangent to the outer boundary (or to another hole) meets it at
+        a node both loops hold (a CAD vertex: the same point twice in the
+        input; points within ``_SHARED`` of the extent are the same). No
+        bridge can go there (a line of zero length), and any other bridge
+        leaves two cusps pinched at that node, which no splitting line can
+        cut apart: the splitter stalled in ring closures. So such loops are
+        joined *at* the shared node, a bridge of zero length (beyond the
+        paper; ``_pinch``: the joined loop walks the point twice, and its two
+        sharp corners there get a kite quad each). A group of holes touching
+        one another but not the outer loop becomes one hole so joined,
+        bridged as one. Loops without shared nodes are returned unchanged.
+        """
+        xy = self.nodes.xy
+        owner = np.concatenate([np.full(len(lp), k) for k, lp in enumerate(loops)])
+        ids = np.concatenate(loops)
+        # shared: equal to _SHARED of the loops' extent (cells of that side; a pair
+        # straddling a cell's side, at that distance apart, is missed)
+        X = xy[ids]
+        tol = _SHARED * max(float(np.hypot(*np.ptp(X, axis=0))), np.finfo(float).tiny)
+        cell = np.floor((X - X.min(0)) / tol)
+        _, inv, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
+        inv = inv.ravel()
+        pairs = []  # (loop k, position in k, loop l, position in l), k < l
+        for g in np.flatnonzero(counts > 1):
+            at = np.flatnonzero(inv == g)
+            for x in at[1:]:
+                if owner[x] != owner[at[0]]:
+                    pairs.append((int(at[0]), int(x)))
+        if not pairs:
+            return loops[0], list(loops[1:])
+        host = list(range(len(loops)))  # the loop each loop was joined into
+        joined = [np.asarray(lp) for lp in loops]
+
+        def root(k):
+            while host[k] != k:
+                k = host[k]
+            return k
+
+        changed = True
+        while changed:  # a hole may touch a hole joined in a later pass
+            changed = False
+            for x, y in pairs:
+                kx, ky = root(owner[x]), root(owner[y])
+                if kx == ky:
+                    continue
+                kx, ky = min(kx, ky), max(kx, ky)  # the outer loop (0) hosts its group
+                u, v = (ids[x], ids[y]) if root(owner[x]) == kx else (ids[y], ids[x])
+                joined[kx] = self._pinch(joined[kx], joined[ky], u, v)
+                host[ky] = kx
+                changed = True
+        groups = [joined[k] for k in range(len(loops)) if host[k] == k]
+        return groups[0], groups[1:]
+
+    def _pinch(self, H, K, u, v):
+        """Loop ``K`` joined into loop ``H`` at their shared point (node ``u`` of H, ``v`` of K).
+
+        The joined loop walks H up to ``u``, K from after ``v`` round to
+        before it, then the shared point again and the rest of H. Each of the
+        two walks has one of the corners between the loops there, sharp at a
+        tangency (about h / 2R). A sharp one (under ``_PINCH_TIP``, legs
+        within a factor 3) gets a kite quad of its own, as ``_face``'s sharp
+        tips do: ``[b, tip, t, m]``, right-angled at its legs' ends ``b`` and
+        ``t``, with the new node ``m`` on the bisector walked in the tip's
+        place; the first walk's tip is ``u``, the second's ``v`` (each
+        boundary node in one quad). With a kite at either, the joined loop
+        no longer touches itself. With none it walks ``u`` twice, as a
+        bridge's end, and ``v`` is in no quad (its point stays).
+        """
+        nodes = self.nodes
+        ia = int(np.flatnonzero(H == u)[0])
+        ib = int(np.flatnonzero(K == v)[0])
+        Kc = np.concatenate([K[ib + 1 :], K[:ib]])
+        out = np.concatenate([H[: ia + 1], Kc, [v], H[ia + 1 :]])
+        at2 = ia + 1 + len(Kc)
+        kites = 0
+        for pos, tip in ((ia, u), (at2, v)):
+            b, t = out[pos - 1], out[(pos + 1) % len(out)]
+            m = self._kite(b, tip, t)
+            if m is None:
+                continue
+            node = nodes.add(m[None, :], np.array([0.5 * (nodes.h[b] + nodes.h[t])]), fixed=True)
+            nodes.quads.append(np.array([b, tip, t, node[0]]))
+            out[pos] = node[0]
+            kites += 1
+        if kites == 0:  # a pinch: both walks through u, its fourth edge
+            out[at2] = u
+            nodes.degree[u] += 2
+        return out
+
+    def _kite(self, b, tip, t):
+        """The kite node of the corner ``b``-``tip``-``t`` (interior on the left), or None."""
+        xy = self.nodes.xy
+        nxt, prv = xy[t] - xy[tip], xy[b] - xy[tip]
+        lt, lb = float(np.hypot(*nxt)), float(np.hypot(*prv))
+        if min(lt, lb) <= 0 or max(lt, lb) > _PINCH_LEGS * min(lt, lb):
+            return None
+        ang = float(_ccw_angle(nxt[0], nxt[1], prv[0], prv[1]))
+        if not 0 < ang < _PINCH_TIP:
+            return None
+        w = nxt / lt + prv / lb
+        w /= np.hypot(*w)
+        return xy[tip] + w * (0.5 * (lb + lt) / np.cos(0.5 * ang))
 
     def _blocked(self, *args):
         if self.kernels is not None:

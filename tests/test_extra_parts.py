@@ -113,18 +113,34 @@ def test_coarse_cylinder_strip_does_not_fold_over_its_seam(edge_op, size):
     assert cadquad.quality(m).sj_min > 0.2
 
 
-# -- open: a hole tangent to the outer boundary, sharing a vertex with it -------------
-@pytest.mark.xfail(
-    strict=True,
-    raises=cadquad.MeshingError,
-    reason="core (_split): an inner ring sharing a vertex with the outer ring is never "
-    "joined at that vertex; the splitter stalls in ring closures",
+# -- fixed: a hole tangent to the outer boundary, sharing a vertex with it ------------
+# Before: never joined at that vertex, the splitter stalled in ring closures (MeshingError
+# after 5 repair rounds). Now joined there with two kite quads (_split._Splitter._pinch).
+@pytest.mark.parametrize(
+    "cut",
+    [
+        bd.Pos(-3, 0, 0) * bd.Cylinder(2, 2),  # tangent to x = -5 at the hole's seam vertex
+        bd.Pos(1, 1, 0) * bd.Cylinder(2, 2),  # tangent to y = 3 away from its seam
+        bd.Pos(-2, 0, 0) * bd.Cylinder(2, 2) + bd.Pos(2, 0, 0) * bd.Cylinder(2, 2),  # holes
+    ],
+    ids=["side", "top", "two-holes"],
 )
-def test_plate_with_a_hole_tangent_to_its_side():
-    plate = bd.Box(10, 6, 1) - bd.Pos(-3, 0, 0) * bd.Cylinder(2, 2)  # tangent to x = -5
+def test_plate_with_a_hole_tangent_to_its_side(cut):
+    box = bd.Box(10, 6, 1)
+    plate = box - cut
     m = cadquad.mesh(plate, size=1.0)
     assert cadquad.quality(m).sj_min > 0
     assert _free_edges(m.quads) == 0
+    # every face meshed; the top face's quads cover its CAD area
+    assert not m.failed_faces and sorted(m.faces) == list(range(1, len(plate.faces()) + 1))
+    P, Q = np.asarray(m.points), np.asarray(m.quads)
+    top = Q[np.all(np.isclose(P[Q][..., 2], 0.5), axis=1)]
+    X = P[top][..., :2]
+    x, y = X[..., 0], X[..., 1]
+    signed = 0.5 * (x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y).sum(1)
+    assert (signed > 0).all() or (signed < 0).all()  # one orientation, none inverted
+    want = max(plate.faces(), key=lambda f: f.center().Z).area
+    assert abs(signed.sum()) == pytest.approx(want, rel=0.04)  # less the chords' sagittas
 
 
 @pytest.mark.slow

@@ -1,0 +1,81 @@
+"""Holes that touch the outer loop or one another at a shared node (pure core, no CAD).
+
+A hole tangent to the boundary meets it at a point both loops hold. Before, the
+splitter never joined the loops there and stalled in ring closures (MeshingError);
+now they are joined at that point (``_split._Splitter._pinch``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from cadquad._face import mesh_face_loops
+from cadquad._geom2d import corner_jacobians, signed_area
+from cadquad._sizes import SizeFunction
+
+
+def _rectangle(w, h):
+    """Counter-clockwise, unit segments, starting at (0, 0)."""
+    xs = np.arange(w)
+    ys = np.arange(h)
+    return np.concatenate(
+        [
+            np.c_[xs, np.zeros(w)],
+            np.c_[np.full(h, w), ys],
+            np.c_[w - xs, np.full(w, h)],
+            np.c_[np.zeros(h), h - ys],
+        ]
+    ).astype(float)
+
+
+def _circle(c, r, n, start):
+    """Clockwise, ``n`` nodes, the first at angle ``start``."""
+    t = start - 2 * np.pi * np.arange(n) / n
+    return np.c_[c[0] + r * np.cos(t), c[1] + r * np.sin(t)]
+
+
+def _check(loops, size=1.0):
+    P, Q, _ = mesh_face_loops(loops, SizeFunction(size))
+    nb = sum(len(lp) for lp in loops)
+    assert np.array_equal(P[:nb], np.concatenate(loops))  # the boundary unmoved
+    assert corner_jacobians(P, Q).min() > 0  # all quads, none inverted
+    # the shared points are one node: merged, the mesh is conforming
+    _, ids = np.unique(np.round(P, 12), axis=0, return_inverse=True)
+    q = ids.ravel()[Q]
+    e = np.sort(np.stack([q, np.roll(q, -1, axis=1)], axis=-1).reshape(-1, 2), axis=1)
+    _, uses = np.unique(e, axis=0, return_counts=True)
+    assert uses.max() == 2 and (uses == 1).sum() == nb  # every boundary segment once
+    # the quads cover the polygon (one orientation, the same area)
+    face = shapely.Polygon(loops[0], holes=loops[1:])
+    area = np.array([signed_area(P[k]) for k in Q])
+    assert (area > 0).all()
+    assert area.sum() == pytest.approx(face.area, rel=1e-12)
+    assert shapely.union_all([shapely.Polygon(P[k]) for k in Q]).symmetric_difference(
+        face
+    ).area == pytest.approx(0.0, abs=1e-9 * face.area)
+    return P, Q
+
+
+@pytest.mark.parametrize("n", [12, 16, 24])  # 40: legs 1 and 0.31 at the tip, no kite
+def test_hole_tangent_to_the_outer_loop(n):
+    outer = _rectangle(10, 6)
+    hole = _circle((2.0, 3.0), 2.0, n, np.pi)  # its first node is the outer's (0, 3)
+    assert shapely.Polygon(outer, holes=[hole]).is_valid  # touching rings: a valid polygon
+    _check([outer, hole])
+
+
+def test_hole_tangent_to_another_hole():
+    outer = _rectangle(12, 6)
+    left = _circle((4.0, 3.0), 2.0, 20, 0.0)  # touches right at (6, 3)
+    right = _circle((8.0, 3.0), 2.0, 20, np.pi)
+    _check([outer, left, right])
+
+
+def test_holes_tangent_to_the_outer_loop_and_to_each_other():
+    outer = _rectangle(12, 6)
+    left = _circle((2.0, 3.0), 2.0, 20, np.pi)  # touches x = 0 at (0, 3) and `right` at (4, 3)
+    left = np.roll(left, -10, axis=0)  # its nodes in another order: (4, 3) first
+    right = _circle((6.0, 3.0), 2.0, 20, np.pi)
+    _check([outer, right, left])
