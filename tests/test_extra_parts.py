@@ -144,8 +144,7 @@ def test_plate_with_a_hole_tangent_to_its_side(cut):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="core (_split): tangent holes, faces 39 and 85")
-def test_gehause_rohteil_every_face():
+def test_gehause_rohteil_every_face():  # faces 39 and 85: tangent holes (fixed)
     path = PARTS / "as_gehause_rohteil.stp"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
