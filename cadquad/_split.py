@@ -58,6 +58,8 @@ _BLOCK = 400_000  # candidate pairs scored per numpy pass (bounds memory)
 #: of its own (``_Splitter._pinch``): the tip's limit of ``_face`` (12°) is far
 #: below the right angles of a kite; a coarser corner is left to the splitter
 _PINCH_TIP = float(np.deg2rad(30.0))
+#: ... and its two legs within this factor (as ``_face``'s tips): unequal legs
+#: leave a sliver at the shorter leg's end
 _PINCH_LEGS = 3.0
 #: boundary nodes of two loops this close (relative to the face's extent) are one point
 _SHARED = 1e-9
@@ -458,7 +460,7 @@ class _Splitter:
         cell = np.floor((X - X.min(0)) / tol)
         _, inv, counts = np.unique(cell, axis=0, return_inverse=True, return_counts=True)
         inv = inv.ravel()
-        pairs = []  # (loop k, position in k, loop l, position in l), k < l
+        pairs = []  # (x, y): indices into ids of two loops' copies of one point
         for g in np.flatnonzero(counts > 1):
             at = np.flatnonzero(inv == g)
             for x in at[1:]:
@@ -496,7 +498,7 @@ class _Splitter:
         before it, then the shared point again and the rest of H. Each of the
         two walks has one of the corners between the loops there, sharp at a
         tangency (about h / 2R). A sharp one (under ``_PINCH_TIP``, legs
-        within a factor 3) gets a kite quad of its own, as ``_face``'s sharp
+        within a factor ``_PINCH_LEGS``) gets a kite quad of its own, as ``_face``'s sharp
         tips do: ``[b, tip, t, m]``, right-angled at its legs' ends ``b`` and
         ``t``, with the new node ``m`` on the bisector walked in the tip's
         place; the first walk's tip is ``u``, the second's ``v`` (each
