@@ -62,10 +62,27 @@ class ThinFeatureCap:
             dx = np.maximum(np.maximum(x0 - xy[:, 0], xy[:, 0] - x1), 0.0)
             dy = np.maximum(np.maximum(y0 - xy[:, 1], xy[:, 1] - y1), 0.0)
             sel = np.flatnonzero(self.rate * np.hypot(dx, dy) < h - cap)
+            if len(sel) >= _CULL_QUERIES and isinstance(thin, _PointSet):
+                # many queries: the set's points binned in cells of the cap's reach
+                # give each query the few points that can cap it (the rest are
+                # farther than the reach: the distance found is then >= it too)
+                reach = float((h[sel].max() - cap) / self.rate)
+                d = thin.distance_within(xy[sel], reach)
+                if d is not None:
+                    h[sel] = np.minimum(h[sel], cap + self.rate * d)
+                    continue
             if len(sel):
                 h[sel] = np.minimum(h[sel], cap + self.rate * _distance(xy[sel], thin))
         return h
 
+
+#: this many queries of one level at least are first culled by the cells of its reach
+_CULL_QUERIES = 512
+#: the cells are a little wider than the reach, so that a point culled is surely beyond it
+_CULL_MARGIN = 1.0 + 1e-6
+#: above this many (query, point) pairs per query in the cells, the R-tree is cheaper
+_CELL_PAIRS_PER_QUERY = 400
+_CELL_CHUNK = 4096  # queries whose pairs are formed at once
 
 #: a point set this small is measured in numpy, every point against every one: a query
 #: of the R-tree costs about 6 us a point, and making the shapely points 3 us more
@@ -196,6 +213,17 @@ def _nearest_brute(xy, pts):
     return out
 
 
+def _cells_kernel():
+    """``_features_nb.cells_nearest`` if this process runs the numba kernels, else None."""
+    from . import _kernels
+
+    if _kernels._KERNELS is None:
+        return None
+    from ._features_nb import cells_nearest
+
+    return cells_nearest
+
+
 class _PointSet(shapely.STRtree):
     """Points as a thin set: an R-tree for distances, with ``bounds`` like a geometry."""
 
@@ -203,6 +231,66 @@ class _PointSet(shapely.STRtree):
         super().__init__(shapely.points(xy))
         self.bounds = (*xy.min(0), *xy.max(0))
         self._xy = xy
+
+    def distance_within(self, xy, reach: float) -> np.ndarray | None:
+        """Distances from ``xy`` to the set, exact below ``reach`` (at least it above).
+
+        The set's points are binned once in square cells a little wider than
+        ``reach`` (rebuilt when a wider reach is asked); each query is measured
+        against the points of its cell and its 8 neighbours only, as
+        :func:`_nearest_brute` measures them (the nearest point within the
+        reach is among them; a query with none there gets the cell width or
+        more). None when the cells hold too many points per query for this to
+        beat the R-tree.
+        """
+        cells = getattr(self, "_cells", None)
+        if cells is None or cells[0] < reach:
+            width = max(reach * _CULL_MARGIN, 1e-300)
+            ij = np.floor(self._xy / width).astype(np.int64)
+            lo = ij.min(0) - 1
+            ij -= lo
+            ny = int(ij[:, 1].max()) + 2
+            key = ij[:, 0] * ny + ij[:, 1]
+            order = np.argsort(key, kind="stable")
+            keys, first, count = np.unique(key[order], return_index=True, return_counts=True)
+            sxy = np.ascontiguousarray(self._xy[order])
+            self._cells = cells = (width, lo, ny, keys, first, count, sxy)
+        width, lo, ny, keys, first, count, sxy = cells
+        kernel = _cells_kernel()
+        if kernel is not None:
+            return kernel(
+                np.ascontiguousarray(xy), width, lo[0], lo[1], ny, keys, first, count, sxy
+            )
+        ij = np.floor(xy / width).astype(np.int64) - lo
+        hits = []
+        total = 0
+        for di in (-1, 0, 1):
+            for dj in (-1, 0, 1):
+                i, j = ij[:, 0] + di, ij[:, 1] + dj
+                k = np.where((i >= 0) & (j >= 0) & (j < ny), i * ny + j, -1)
+                pos = np.minimum(np.searchsorted(keys, k), len(keys) - 1)
+                q = np.flatnonzero(keys[pos] == k)
+                c = count[pos[q]]
+                hits.append((q, first[pos[q]], c))
+                total += int(c.sum())
+        if total > _CELL_PAIRS_PER_QUERY * len(xy) + _BRUTE_PAIRS:
+            return None
+        best = np.full(len(xy), np.inf)
+        for q, start, c in hits:
+            # pairs (query, point), grouped by query in order
+            for lo_ in range(0, len(q), _CELL_CHUNK):
+                cut = slice(lo_, lo_ + _CELL_CHUNK)
+                qq, ss, cc = q[cut], start[cut], c[cut]
+                ends = np.cumsum(cc)
+                rep = np.repeat(np.arange(len(qq)), cc)
+                p = np.repeat(ss - (ends - cc), cc) + np.arange(int(ends[-1]) if len(ends) else 0)
+                dx = xy[qq[rep], 0] - sxy[p, 0]
+                dy = xy[qq[rep], 1] - sxy[p, 1]
+                d2 = dx * dx + dy * dy
+                if len(d2):
+                    m = np.minimum.reduceat(d2, ends - cc)
+                    best[qq] = np.minimum(best[qq], m)
+        return np.sqrt(best)
 
     def __reduce__(self):  # STRtree does not pickle; worker processes rebuild it
         return (_PointSet, (self._xy,))

@@ -1,0 +1,88 @@
+"""The cells of a point set's reach (``_features._PointSet.distance_within``): same caps, faster."""
+
+from __future__ import annotations
+
+import pickle
+
+import numpy as np
+import pytest
+
+import cadquad._features as features
+import cadquad._kernels as kernels_mod
+from cadquad._features import ThinFeatureCap, _nearest_brute, _PointSet, point_caps
+from cadquad._kernels import get_kernels
+
+
+def _cloud(seed=1):
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.0, 50.0, 3000)
+    line = np.column_stack([t, 3.0 * np.sin(t / 5.0)])
+    strip = rng.uniform(0.0, 50.0, (2000, 2)) * [1.0, 0.02] + [0.0, 20.0]
+    pts = np.vstack([line, strip])
+    return pts, rng.uniform(0.1, 1.5, len(pts))
+
+
+def _queries(n=200):
+    g = np.meshgrid(np.linspace(-5.0, 55.0, n), np.linspace(-10.0, 30.0, n))
+    return np.column_stack([a.ravel() for a in g])
+
+
+@pytest.mark.parametrize("numba", [False, True])
+def test_distance_within_is_exact_inside_the_reach(monkeypatch, numba):
+    if numba and get_kernels() is None:
+        pytest.skip("numba is not installed")
+    if not numba:
+        monkeypatch.setattr(kernels_mod, "_KERNELS", None)
+        monkeypatch.setattr(features, "_CELL_PAIRS_PER_QUERY", 10**9)  # never the R-tree
+    pts, _ = _cloud()
+    ps = _PointSet(pts)
+    q = _queries(120)
+    for reach in (0.7, 2.5, 6.0):  # a wider reach rebuilds the cells
+        d = ps.distance_within(q, reach)
+        exact = _nearest_brute(q, pts)
+        inside = exact < reach
+        assert inside.any() and (~inside).any()
+        # the very numbers of the brute force (the caps must not move a node)
+        assert np.array_equal(d[inside], exact[inside])
+        assert (d[~inside] >= reach).all()
+    assert ps._cells[0] >= 6.0
+
+
+@pytest.mark.parametrize("numba", [False, True])
+def test_capped_field_is_unchanged_by_the_cells(monkeypatch, numba):
+    if numba and get_kernels() is None:
+        pytest.skip("numba is not installed")
+    if not numba:
+        monkeypatch.setattr(kernels_mod, "_KERNELS", None)
+    pts, caps = _cloud(2)
+    h = 3.0
+    field = ThinFeatureCap(lambda x: np.full(len(x), h), point_caps(pts, caps, h))
+    q = _queries(150)
+    fast = field(q)
+    monkeypatch.setattr(features, "_CULL_QUERIES", 10**12)  # the R-tree for every level
+    slow = field(q)
+    assert (fast < h).mean() > 0.2 and (fast == h).any()
+    assert np.array_equal(fast, slow)
+
+
+def test_too_many_pairs_fall_back_to_the_rtree(monkeypatch):
+    monkeypatch.setattr(kernels_mod, "_KERNELS", None)
+    monkeypatch.setattr(features, "_CELL_PAIRS_PER_QUERY", 0)
+    monkeypatch.setattr(features, "_BRUTE_PAIRS", 0)
+    pts, caps = _cloud(3)
+    ps = _PointSet(pts)
+    assert ps.distance_within(_queries(40), 5.0) is None
+    field = ThinFeatureCap(lambda x: np.full(len(x), 3.0), point_caps(pts, caps, 3.0))
+    q = _queries(60)
+    out = field(q)
+    assert np.array_equal(np.minimum(out, 3.0), out) and (out < 3.0).any()
+
+
+def test_point_set_pickles_without_its_cells():
+    pts, _ = _cloud(4)
+    ps = _PointSet(pts)
+    ps.distance_within(_queries(30), 1.0)
+    back = pickle.loads(pickle.dumps(ps))
+    assert getattr(back, "_cells", None) is None
+    q = _queries(30)
+    assert np.array_equal(back.distance_within(q, 1.0), ps.distance_within(q, 1.0))
