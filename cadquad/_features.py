@@ -62,7 +62,8 @@ class ThinFeatureCap:
             dx = np.maximum(np.maximum(x0 - xy[:, 0], xy[:, 0] - x1), 0.0)
             dy = np.maximum(np.maximum(y0 - xy[:, 1], xy[:, 1] - y1), 0.0)
             sel = np.flatnonzero(self.rate * np.hypot(dx, dy) < h - cap)
-            if len(sel) >= _CULL_QUERIES and isinstance(thin, _PointSet):
+            fast = len(sel) >= _CULL_QUERIES or (len(sel) and _cells_kernel() is not None)
+            if fast and isinstance(thin, _PointSet):
                 # many queries: the set's points binned in cells of the cap's reach
                 # give each query the few points that can cap it (the rest are
                 # farther than the reach: the distance found is then >= it too)
