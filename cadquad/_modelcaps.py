@@ -37,6 +37,8 @@ __all__ = ["ModelCaps", "PlaneCaps"]
 _RATE = 0.5  # growth per unit length, as in cadquad._features
 _CHUNK = 1 << 20  # query points x caps evaluated at once
 _CELL_WORK = 1 << 16  # above this many point-cap pairs, points are binned first
+_SUBCELLS = 4  # the bins are this many times narrower than the largest reach
+_SLACK = 1e-6  # relative to the sizes and distances: far above their rounding
 
 
 class ModelCaps:
@@ -111,21 +113,49 @@ class ModelCaps:
         # wide and give each cell only the caps that reach its box; a cap left
         # out is >= h_max there, so the minimum is that over all of them
         reach = (self.h_max - float(C.min())) / self.rate
-        lo = xyz.min(0)
-        cell = np.floor((xyz - lo) / max(reach, 1e-300)).astype(np.int64)
-        dims = cell.max(0) + 1
-        key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-        order = np.argsort(key, kind="stable")
-        cuts = np.flatnonzero(np.diff(key[order])) + 1
-        for idx in np.split(order, cuts):
+        # a slack far above the rounding of the distances (their expansion about the
+        # centre cancels): a cap left out by the bound below is surely not the minimum
+        span = float(np.abs(xyz - centre).max()) + float(np.abs(P).max())
+        slack = _SLACK * (self.h_max + self.rate * span)
+        for idx in _bins(xyz, idx=np.arange(len(xyz)), width=reach):
             q = xyz[idx]
-            d = np.maximum(
-                np.maximum(q.min(0) - self.points[keep], self.points[keep] - q.max(0)), 0.0
-            )
-            near = np.flatnonzero(self.rate * np.sqrt((d * d).sum(1)) < self.h_max - C)
+            near = self._near_box(q.min(0), q.max(0), keep, C, np.arange(len(keep)))
+            if len(near) > 1 and len(idx) * len(near) > _CELL_WORK:
+                # many pairs still: narrower bins, each with the caps that can win there
+                for sub in _bins(xyz, idx=idx, width=reach / _SUBCELLS):
+                    q = xyz[sub]
+                    few = self._winners(q.min(0), q.max(0), keep, C, near, slack)
+                    if len(few):
+                        self._capped(h, xyz, sub, P[few], C[few], p2[few], centre)
+                continue
+            near = self._winners(q.min(0), q.max(0), keep, C, near, slack)
             if len(near):
                 self._capped(h, xyz, idx, P[near], C[near], p2[near], centre)
         return h
+
+    def _near_box(self, lo, hi, keep, C, among):
+        """The caps of ``among`` that reach the box ``[lo, hi]``, and their distances."""
+        pts = self.points[keep[among]]
+        d = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
+        return among[self.rate * np.sqrt((d * d).sum(1)) < self.h_max - C[among]]
+
+    def _winners(self, lo, hi, keep, C, among, slack):
+        """The caps of ``among`` that reach the box and can be the minimum somewhere in it.
+
+        The cap smallest at its farthest corner of the box bounds the minimum
+        over the box: a cap above that bound (plus ``slack``, far above the
+        rounding of the distances) even at its nearest point never wins.
+        """
+        pts = self.points[keep[among]]
+        d = np.maximum(np.maximum(lo - pts, pts - hi), 0.0)
+        lower = C[among] + self.rate * np.sqrt((d * d).sum(1))
+        reach = lower < self.h_max
+        among, lower, pts = among[reach], lower[reach], pts[reach]
+        if len(among) < 2:
+            return among
+        far = np.maximum(np.abs(pts - lo), np.abs(pts - hi))
+        bound = (C[among] + self.rate * np.sqrt((far * far).sum(1))).min()
+        return among[lower <= bound + slack]
 
     def _capped(self, h, xyz, rows, P, C, p2, centre):
         """``h[rows] = min(h[rows], min_i C_i + rate |x - centre - P_i|)``, in chunks."""
@@ -138,6 +168,17 @@ class ModelCaps:
             d = np.sqrt(np.maximum(d2, 0.0))
             out[a : a + step] = np.minimum(out[a : a + step], (C + self.rate * d).min(1))
         h[rows] = out
+
+
+def _bins(xyz, idx, width):
+    """``idx`` split by the cubic cells ``width`` wide of their points ``xyz[idx]``."""
+    pts = xyz[idx]
+    cell = np.floor((pts - pts.min(0)) / max(width, 1e-300)).astype(np.int64)
+    dims = cell.max(0) + 1
+    key = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    order = np.argsort(key, kind="stable")
+    cuts = np.flatnonzero(np.diff(key[order])) + 1
+    return np.split(idx[order], cuts)
 
 
 class _OnPlane:

@@ -86,3 +86,25 @@ def test_point_set_pickles_without_its_cells():
     assert getattr(back, "_cells", None) is None
     q = _queries(30)
     assert np.array_equal(back.distance_within(q, 1.0), ps.distance_within(q, 1.0))
+
+
+def test_model_caps_bins_and_bound_keep_every_value():
+    from cadquad._modelcaps import ModelCaps
+
+    rng = np.random.default_rng(5)
+    h = 2.0
+    t = rng.uniform(0.0, 40.0, 3000)
+    pts = np.column_stack([t, 2.0 * np.sin(t / 4.0), 0.3 * np.cos(t)])  # caps along a curve
+    caps = h * 2.0 ** -rng.uniform(1.0, 5.0, len(pts))
+    field = ModelCaps(h, pts, caps, h_max=h)
+    g = np.meshgrid(np.linspace(-3, 43, 90), np.linspace(-6, 6, 30), [-0.5, 0.0, 1.0])
+    q = np.column_stack([a.ravel() for a in g])
+    fast = field(q)
+    # every point against every cap, about the same centre (the same arithmetic)
+    keep = np.flatnonzero(field._reaching(q.min(0), q.max(0)))
+    P, C = field.points[keep], field.caps[keep]
+    centre = P.mean(0)
+    ref = np.full(len(q), h)
+    field._capped(ref, q, slice(None), P - centre, C, ((P - centre) ** 2).sum(1), centre)
+    assert (fast < h).mean() > 0.2 and (fast == h).any()
+    assert np.array_equal(fast, ref)
