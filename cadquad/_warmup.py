@@ -6,11 +6,11 @@ the real pipeline, so every kernel is compiled with the argument types the
 pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
-calls directly), the size fields' kernels, the worst pass's pattern search
-and the regularity anneal. While it runs, a lock file in the temporary
-directory holds its pid, so a second run of cadquad waits for it instead of
-compiling again. It runs at a lower priority (``nice``), so the run that
-started it keeps the CPU it needs.
+calls directly), the size fields' kernels, the worst pass's pattern search,
+the regularity anneal and the size caps' point-set cells. While it runs, a
+lock file in the temporary directory holds its pid, so a second run of
+cadquad waits for it instead of compiling again. It runs at a lower priority
+(``nice``), so the run that started it keeps the CPU it needs.
 """
 
 from __future__ import annotations
@@ -58,6 +58,10 @@ def warm_up() -> None:
 
     fixed = np.arange(9) < 8
     count_anneal(P, np.argsort(order)[quads], fixed, fixed, 50, 0, kernels=get_kernels())
+    # the size caps' point-set cells (``_features_nb.cells_nearest``), kernels loaded
+    from ._features import _PointSet
+
+    _PointSet(ring).distance_within(q, 0.3)
 
 
 #: niceness of the warm-up: it yields the CPU to the run that started it
