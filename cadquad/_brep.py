@@ -99,6 +99,7 @@ from ._brepface import (
     mesh_face_job,
     on_surface,
     orient_loops,
+    sliver_plane,
     transfer,
     trouble,
     validate_loops,
@@ -320,6 +321,14 @@ def mesh_brep(
     lifted = {}  # curved faces: (interior points, quads, normals) on the surface
     ever_failed: set[int] = set()
     todo = sorted(model.faces)
+    # a curved sliver whose edges lie off its surface: meshed flat (sliver_plane)
+    flattened = {
+        f
+        for f in sorted(disc.slivers)
+        if f in model.faces
+        and model.faces[f].smap is not None
+        and sliver_plane(model, model.faces[f], disc.point_array())
+    }
     for rnd in range(REPAIR_ROUNDS + 1):
         points = disc.point_array()
         for fid in todo:
@@ -340,7 +349,9 @@ def mesh_brep(
             # an extrusion, patterned features) get congruent meshes when the size is
             # constant: the kernel keeps one triangulation per kernel face, so
             # attach() is then exact.
-            planar = [f for f in sorted(prepared) if model.faces[f].smap is None]
+            planar = [
+                f for f in sorted(prepared) if model.faces[f].smap is None and f not in flattened
+            ]
             inst = model.instances(planar) if sf.constant is not None else {}
             total = len(prepared)
             tick(0)
@@ -380,7 +391,13 @@ def mesh_brep(
                 f"{e} ({0 if w is None else len(w)} trouble points)" for e, w in pending.values()
             )[:600],
         )
-        repairable = [f for f, (_, spots) in pending.items() if spots is not None]
+        # a sliver face (area below SLIVER h^2) is not repaired: it is meshed with what
+        # its edges give it, and halving the size around it only refines and folds its
+        # neighbours (as_tie_rod before sliver_plane: 5 rounds mended none of faces 17,
+        # 35, 46, 58 and made 5 more fail, in 136 s against 18 s without them)
+        repairable = [
+            f for f, (_, spots) in pending.items() if spots is not None and f not in disc.slivers
+        ]
         if not repairable:
             break
         changed = disc.repair([pending[f][1] for f in repairable])

@@ -266,3 +266,42 @@ def compiled_options(fopt: FaceOptions | None) -> FaceOptions:
 
     fopt = fopt or FaceOptions()
     return fopt if fopt.compiled is not None else replace(fopt, compiled=True)
+
+
+def sliver_plane(model, face, points) -> bool:
+    """Mesh a curved sliver face in the plane of its boundary; True if it is now planar.
+
+    A sliver (area below ``SLIVER h^2``, found by
+    :meth:`cadquad._edgenodes.Discretization.cap_short_edges`) can be far
+    narrower than the gap its edges leave between them: on ``as_tie_rod``
+    faces 17, 35, 46, 58 (two-edge B-spline patches 3e-4 wide) the edges'
+    curves lie up to 0.01 off the surface, so in the surface's layout the two
+    edges cross, and a strip lifted onto the surface folds, while in model
+    space they enclose a thin lens 0.024 wide. Such a face is meshed with what
+    its edges give it: flat, in the plane through its first boundary node,
+    normal to the surface's outward normal at the middle of its layout, its
+    interior nodes on that plane (at most about the edges' own gap from the
+    surface). Kept curved if its boundary does not project to a valid loop.
+    """
+    smap = face.smap
+    raw = face_loops(model, face)
+    loops = orient_loops(model, face, raw, points)
+    flat = np.concatenate([uv for *_, uv in loops])
+    normal = face.surface_normals(smap.uv(flat.mean(axis=0)[None]))[0]
+    normal = normal / np.linalg.norm(normal)
+    xyz = points[np.concatenate([ids for ids, *_ in loops])]
+    chord = xyz[np.argmax(np.linalg.norm(xyz - xyz[0], axis=1))] - xyz[0]
+    x_axis = chord - (chord @ normal) * normal
+    if not np.linalg.norm(x_axis) > 0:
+        return False
+    x_axis = x_axis / np.linalg.norm(x_axis)
+    saved = (face.smap, face.origin, face.x_axis, face.y_axis, face.normal, face.flip)
+    face.smap, face.origin, face.normal, face.flip = None, xyz[0].copy(), normal, False
+    face.x_axis, face.y_axis = x_axis, np.cross(normal, x_axis)
+    try:
+        validate_loops(face, [uv for *_, uv in orient_loops(model, face, raw, points)])
+    except CadquadError:
+        face.smap, face.origin, face.x_axis, face.y_axis, face.normal, face.flip = saved
+        return False
+    log.debug("face %d: a curved sliver, meshed in the plane of its boundary", face.fid)
+    return True

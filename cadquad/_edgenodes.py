@@ -265,6 +265,9 @@ class Discretization:
         near = self.field.on_plane(face.origin, face.x_axis, face.y_axis, pts.min(0), pts.max(0))
         return self.user_size if near is None else near
 
+    #: the sliver faces (area below ``SLIVER h^2``), found by :meth:`cap_short_edges`
+    slivers: frozenset = frozenset()
+
     def cap_short_edges(self):
         """Cap the size around CAD edges far shorter than it, and report slivers.
 
@@ -286,9 +289,11 @@ class Discretization:
                 pts.append(take)
                 vals.append(np.full(3, max(edge.length, SHORT_FLOOR * h)))
         slivers = []
+        self.slivers = set()
         for fid, face in self.model.faces.items():
             h = min(float(self.model.edges[e].h.min()) for w in face.wires for e, _ in w)
             if abs(face.area) < SLIVER * h * h and face.is_valid():
+                self.slivers.add(fid)
                 slivers.append(f"face {fid} (area {face.area:.3g}, {face.area / h**2:.2g} h^2)")
         if slivers:
             warnings.warn(

@@ -137,16 +137,42 @@ def test_gehause_rohteil_every_face():
     assert not m.failed_faces, m.failed_faces
 
 
-# -- open: two-edge B-spline slivers and their B-spline neighbours (tie rod) ----------
+# -- fixed: two-edge B-spline slivers whose edges lie off their surface (tie rod) -------
+def test_curved_slivers_whose_edges_lie_off_their_surface_mesh_flat():
+    # as_tie_rod faces 17 and 35 (extracted): two-edge B-spline patches 3e-4 wide whose
+    # edge curves lie up to 0.01 off the surface. Before: in the surface layout the two
+    # edges crossed (face 35: self-intersecting boundary) or the strip lifted onto the
+    # surface folded (face 17), and 5 repair rounds only folded their neighbours.
+    path = PARTS / "as_tie_rod_slivers.step"
+    with pytest.warns(UserWarning, match="sliver face"):
+        m = cadquad.mesh(path, size=4.26, errors="skip")
+    assert not m.failed_faces, m.failed_faces
+    assert sorted(m.faces) == [1, 2]
+    assert cadquad.quality(m).sj_min > 0  # every corner, about each face's outward normal
+    assert all(fm.quad_normals is None for fm in m.faces.values())  # meshed flat
+
+
+def test_a_sliver_that_fails_is_not_repaired(monkeypatch):
+    # the same faces kept on their surface (as before sliver_plane): they fail, and the
+    # repair rounds leave them alone instead of refining around them 5 times
+    import cadquad._brep as brep
+
+    monkeypatch.setattr(brep, "sliver_plane", lambda *a: False)
+    path = PARTS / "as_tie_rod_slivers.step"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        with pytest.raises(cadquad.CadquadError, match="no face could be meshed") as info:
+            cadquad.mesh(path, size=4.26, errors="skip")
+    assert "face 1" in str(info.value) and "face 2" in str(info.value)
+    assert "round(s) of local size reduction" not in str(info.value)
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="core (sliver faces of two edges on a curved surface cross in the flat layout; "
-    "their 4-edge B-spline neighbours fold over)",
-)
 def test_tie_rod_every_face():
     path = PARTS / "as_tie_rod.step"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = cadquad.mesh(path, size=4.26, errors="skip")
     assert not m.failed_faces, m.failed_faces
+    assert _free_edges(m.quads) == 0
+    assert cadquad.quality(m).sj_min > 0
