@@ -410,8 +410,8 @@ def mesh_brep(
         def worst(fid):
             if fid not in results:
                 return None
-            sj = _jacobians(*results[fid][1:3])
             pts, quads = results[fid][1:3]
+            sj = _jacobians(pts, quads)
             q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
             bound = face_bound([uv for *_, uv in prepared[fid]])
             return float(sj[q, c]), bound, pts[quads[q, c]]

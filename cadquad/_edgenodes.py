@@ -469,13 +469,8 @@ class Discretization:
                 more.add(pick)
         if not more:
             return []
-        n = self.n.copy()
-        for e in more:
-            n[self.col[e]] += 2
-            self.mins[e] = max(self.mins[e], int(n[self.col[e]]))
-            if self.strips is not None and self.strips.last is not None:
-                self.strips.last[self.strips.group[self.col[e]]] += 2  # its own unknown
-        self.place(n, sorted(more), on_error)
+        self._more(more, 2, on_error)
+        self._hold(more)
         return sorted(more)
 
     def mend_counts(self, worst, remesh, keep) -> list[int]:
@@ -502,6 +497,7 @@ class Discretization:
         """
         edges = self.model.edges
         tied = self._tied()
+        wires = wires_of(self.model.faces)
         changed, stale = [], set()
         for fid, face in sorted(self.model.faces.items()):
             got = worst(fid) if face.smap is None else None
@@ -511,15 +507,15 @@ class Discretization:
             wire = sorted({e for w in face.wires for e, _ in w} - tied)
             near = []
             for e in wire:
-                users = faces_using(wires_of(self.model.faces), [e])
+                users = faces_using(wires, [e])
                 if any(worst(f) is None for f in users) or edges[e].nodes is None:
                     continue
                 p = edges[e].points - face.origin
                 d = float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
                 if d <= _MEND_NEAR * float(edges[e].h.min()):
-                    near.append((d, e, None))
+                    near.append((d, e))
             done = False
-            for _, e, _ in sorted(near)[:_MEND_MOST]:  # the face alone first
+            for _, e in sorted(near)[:_MEND_MOST]:  # the face alone first
                 alone, _ = self._try((e,), lambda fid=fid: (remesh([fid]), False))
                 stale.add(fid)
                 if alone is None or alone[fid] < bound - 1e-9:
@@ -527,7 +523,7 @@ class Discretization:
                 todo = [(e,)]
                 while todo and not done:
                     es = todo.pop()
-                    users = faces_using(wires_of(self.model.faces), es)
+                    users = faces_using(wires, es)
                     before = {f: worst(f) for f in users}
                     if any(b is None for b in before.values()):
                         continue
@@ -553,8 +549,7 @@ class Discretization:
                     break
             if done:
                 stale -= set(users)
-                for b in es:
-                    self.mins[b] = max(self.mins[b], int(self.n[self.col[b]]))
+                self._hold(es)
                 changed += es
         if stale and remesh(sorted(stale)) is not None:
             keep()  # the meshes they keep, each meshed last (a recording sees those)
@@ -578,7 +573,7 @@ class Discretization:
             return None
         return ids[(ids.index(eid) + 2) % 4]
 
-    def _more(self, eids, k):
+    def _more(self, eids, k, on_error=None):
         """Edges ``eids`` placed with ``k`` more segments each (their own parity unknowns)."""
         n = self.n.copy()
         for eid in eids:
@@ -586,7 +581,12 @@ class Discretization:
             n[col] += k
             if self.strips is not None and self.strips.last is not None:
                 self.strips.last[self.strips.group[col]] += k
-        self.place(n, sorted(eids))
+        self.place(n, sorted(eids), on_error)
+
+    def _hold(self, eids):
+        """Edges ``eids`` keep at least their present counts in later repair rounds."""
+        for e in eids:
+            self.mins[e] = max(self.mins[e], int(self.n[self.col[e]]))
 
     def _try(self, eids, then):
         """``then()`` with edges ``eids`` placed with two more segments each; a pair

@@ -16,12 +16,13 @@ from functools import partial
 import numpy as np
 
 from ._errors import GeometryError, MeshingError
-from ._geom2d import corner_jacobians, signed_area
+from ._geom2d import corner_jacobians, kite_node, signed_area
 from ._kernels import get_kernels
 from ._lookahead import STEEP, _steep, count_anneal, steep_boundary
 from ._makeup import make_up
 from ._mapped import follows_size, try_mapped, try_submapped
 from ._objective import STRUCTURED_WEIGHTS
+from ._quality import unique_edges
 from ._repair import pillow
 from ._rings import mesh_with_rings
 from ._smooth import smooth_points
@@ -367,8 +368,7 @@ def _regularity(P, quads, h, nb):
     length over the mean ``h`` of its ends lies in [1/√2, √2] (as ``quality``
     counts).
     """
-    e = np.concatenate([quads[:, [k, (k + 1) % 4]] for k in range(4)])
-    e = np.unique(np.sort(e, axis=1), axis=0)
+    e, _ = unique_edges(quads)
     r = np.hypot(*(P[e[:, 0]] - P[e[:, 1]]).T) / (0.5 * (h[e[:, 0]] + h[e[:, 1]]))
     in_range = float(np.mean((r >= 2**-0.5) & (r <= 2**0.5)))
     return (*_valence_counts(P, quads, nb), in_range)
@@ -467,12 +467,9 @@ def _sharp_tips(loops, tip_angle):
                 kb, kt = (k - 1) % K, (k + 1) % K
                 if used[[kb, k, kt]].any():
                     continue
-                lb, lt = np.hypot(*prv[k]), np.hypot(*nxt[k])
-                if max(lb, lt) > 3 * min(lb, lt):
+                m = kite_node(X[k], nxt[k], prv[k], ang[k])
+                if m is None:
                     continue  # legs too unequal for a decent kite
-                u = nxt[k] / lt + prv[k] / lb
-                u /= np.hypot(*u)
-                m = X[k] + u * (0.5 * (lb + lt) / np.cos(0.5 * ang[k]))
                 tips.append((offset + k, offset + kb, offset + kt, m))
                 used[[kb, k, kt]] = True
                 X[k] = m

@@ -51,3 +51,20 @@ def corner_jacobians(P: np.ndarray, quads: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         sj = cr / (n1 * n2)
     return np.where(np.isfinite(sj), sj, -1.0)
+
+
+def kite_node(p: np.ndarray, nxt: np.ndarray, prv: np.ndarray, angle: float, legs: float = 3.0):
+    """The fourth node ``m`` of the kite quad ``[b, p, t, m]`` at a sharp corner ``p``.
+
+    ``nxt = t - p`` and ``prv = b - p`` are its legs and ``angle`` the corner
+    between them: ``m`` lies on the bisector at ``L / cos(angle / 2)`` (``L`` the
+    mean leg), so the kite is right-angled at ``b`` and ``t``. None when a leg is
+    empty or the legs differ by more than the factor ``legs`` (a sliver at the
+    shorter leg's end).
+    """
+    lt, lb = np.hypot(*nxt), np.hypot(*prv)
+    if min(lt, lb) <= 0 or max(lt, lb) > legs * min(lt, lb):
+        return None
+    u = nxt / lt + prv / lb
+    u /= np.hypot(*u)
+    return p + u * (0.5 * (lb + lt) / np.cos(0.5 * angle))

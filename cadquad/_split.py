@@ -30,7 +30,7 @@ import numpy as np
 
 from ._boundary import place_by_size
 from ._errors import MeshingError
-from ._geom2d import signed_area
+from ._geom2d import kite_node, signed_area
 from ._linesize import SizeLattice, line_nodes
 from ._objective import (
     CLOSURE_WEIGHTS_1,
@@ -531,15 +531,10 @@ class _Splitter:
         """The kite node of the corner ``b``-``tip``-``t`` (interior on the left), or None."""
         xy = self.nodes.xy
         nxt, prv = xy[t] - xy[tip], xy[b] - xy[tip]
-        lt, lb = float(np.hypot(*nxt)), float(np.hypot(*prv))
-        if min(lt, lb) <= 0 or max(lt, lb) > _PINCH_LEGS * min(lt, lb):
-            return None
         ang = float(_ccw_angle(nxt[0], nxt[1], prv[0], prv[1]))
         if not 0 < ang < _PINCH_TIP:
             return None
-        w = nxt / lt + prv / lb
-        w /= np.hypot(*w)
-        return xy[tip] + w * (0.5 * (lb + lt) / np.cos(0.5 * ang))
+        return kite_node(xy[tip], nxt, prv, ang, _PINCH_LEGS)
 
     def _blocked(self, *args):
         if self.kernels is not None:
