@@ -15,6 +15,7 @@ from functools import partial
 
 import numpy as np
 
+from ._beam import count_beam
 from ._errors import GeometryError, MeshingError
 from ._geom2d import corner_jacobians, kite_node, signed_area
 from ._kernels import get_kernels
@@ -25,7 +26,7 @@ from ._objective import STRUCTURED_WEIGHTS
 from ._quality import unique_edges
 from ._repair import pillow
 from ._rings import mesh_with_rings
-from ._smooth import smooth_points
+from ._smooth import range_polish, smooth_points
 from ._split import SplitOptions, split_loops
 from ._swap import ideal_valence
 from ._worst import face_bound, improve_worst
@@ -113,7 +114,11 @@ class FaceOptions:
         from, no more irregular nodes counting the boundary's, a worst element
         no worse than ``min(bound, worst - 0.01)`` and at most 2.5 points fewer
         of its edges within [h/√2, √2 h]. If one is kept, a second round of
-        runs starts from it (``ANNEAL_ROUNDS``), judged the same way.
+        runs starts from it (``ANNEAL_ROUNDS``), judged the same way. On a
+        face of at most ``BEAM_QUADS`` quads, each candidate's nodes are
+        polished for edges in range first (``_smooth.range_polish``), and a
+        beam search over swaps goes on from the kept mesh
+        (``_beam.count_beam``, ``_beam_descent``).
     worst_pass : bool
         After the pipeline, repair the quads whose worst corner is under
         ``min(0.6, 0.9 sin θ_min)`` of the face's sharpest corner (``_worst``,
@@ -274,6 +279,12 @@ ANNEAL_TEMPERATURES = (0.3, 0.45)
 #: and cost 0.5-0.9 s each: 12 faces of kicad_shield_clip, 3.4 -> 13 s)
 ANNEAL_MIN_IRREGULAR = 4
 ANNEAL_MIN_SHARE = 0.1
+#: each candidate's nodes are moved to put more edges in range (``_smooth.range_polish``,
+#: on faces of at most ``BEAM_QUADS`` quads) ...
+ANNEAL_POLISH = True
+#: ... unless its edges in range are more than this under the floor before it (on
+#: the 1 × 0.3 strip's candidates the polish gained about 0.1 at most)
+_POLISH_REACH = 0.12
 #: how much of the edges in range a more regular annealed mesh may lose
 _RANGE_SLACK = 0.025
 
@@ -294,6 +305,7 @@ def _annealed(loops, nb, size, opt, compiled, out):
     no worse than that one's by 0.01 and its edges in range by 2.5 points
     (on the coarse plate with a hole of ``test_calculix`` a second round
     would take 12 → 11 irregular interior nodes at a worst SJ 0.684 → 0.632).
+    Then the beam descent (:func:`_beam_descent`) goes on from the best.
     ``out`` is a ``_variants`` tuple; so is the result.
     """
     worst0, P0, Q0, h0, split = out
@@ -301,51 +313,145 @@ def _annealed(loops, nb, size, opt, compiled, out):
     n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
     if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
         return out  # regular enough: the runs are not worth their time
-    bound = face_bound(loops)
-    need = min(bound, worst0 - _REAL_GAIN)
+    judge = _Judge(loops, nb, size, opt, compiled, out, score0)
     best, best_score = out, score0
     seen = [Q0]
     steps = int(ANNEAL_STEPS * min(1.0, len(Q0) / ANNEAL_FULL))
     kernels = get_kernels() if compiled else None  # the same runs, compiled
-    floor = (need, score0[2] - _RANGE_SLACK)  # worst element, edges in range
     for _ in range(ANNEAL_ROUNDS):
-        start = best
-        if start is not out:  # a later round loses nothing against the mesh it starts from
-            floor = (max(need, start[0] - _REAL_GAIN), max(floor[1], best_score[2] - _RANGE_SLACK))
-        _, Ps, Qs, hs, _ = start
-        fixed = np.zeros(len(Ps), dtype=bool)  # the repairs of a kept mesh may add nodes
-        fixed[:nb] = True
-        ideal = ideal_valence(Ps, Qs, fixed)
-        cheap = fixed & (ideal == 2) & _steep(Ps, Qs, hs, STEEP)
+        start, start_score = best, best_score
+        Ps, Qs, fixed, cheap = _anneal_start(start, nb)
         for seed in range(ANNEAL_SEEDS):
             t0 = ANNEAL_TEMPERATURES[seed % len(ANNEAL_TEMPERATURES)]
             Q = count_anneal(Ps, Qs, fixed, cheap, steps, seed, t0=t0, kernels=kernels)
             if any(len(Q) == len(S) and np.array_equal(Q, S) for S in seen):
                 continue
             seen.append(Q)
-            if _valence_counts(Ps, Q, nb) >= best_score[:2]:
-                continue  # the repairs after smoothing add defects (pillows), seldom remove one
-            try:
-                P, Q, h = _smoothed(Ps.copy(), Q, hs.copy(), fixed, size, opt, compiled)
-            except MeshingError:
-                continue
-            if _valence_counts(P, Q, nb) >= best_score[:2]:
-                continue  # nor does the worst pass, which costs more than the rest: not run for it
-            worst = float(corner_jacobians(P, Q).min())
-            if opt.worst_pass and worst < bound:
-                P, Q, h = improve_worst(P, Q, h, nb, bound, compiled=compiled)
-                if size.constant is None:
-                    h = size(P)
-                worst = float(corner_jacobians(P, Q).min())
-            if worst < floor[0]:
-                continue
-            score = _regularity(P, Q, h, nb)
-            if score[0] >= score0[0] or score[1] > score0[1] or score[2] < floor[1]:
-                continue
-            if score[:2] + (-worst,) < best_score[:2] + (-best[0],):
-                best, best_score = (worst, P, Q, h, split), score
+            got = judge(start, start_score, Q, best_score)
+            if got is not None and got[1][:2] + (-got[0][0],) < best_score[:2] + (-best[0],):
+                best, best_score = got
         if best is start:
             break  # this round found nothing better: another from the same mesh would not
+    if best is not out and len(Q0) <= BEAM_QUADS:
+        best = _beam_descent(judge, best, best_score)
+    return best
+
+
+def _anneal_start(start, nb):
+    """``(points, quads, fixed, cheap)`` of a mesh the swaps start from (anneal or beam).
+
+    ``cheap``: the flat boundary nodes where the size falls steeply inward,
+    where a node in three quads costs 1/4 (``_lookahead.boundary_trade``).
+    """
+    _, Ps, Qs, hs, _ = start
+    fixed = np.zeros(len(Ps), dtype=bool)  # the repairs of a kept mesh may add nodes
+    fixed[:nb] = True
+    cheap = fixed & (ideal_valence(Ps, Qs, fixed) == 2) & _steep(Ps, Qs, hs, STEEP)
+    return Ps, Qs, fixed, cheap
+
+
+class _Judge:
+    """Smooths a candidate topology and judges it against ``out`` and the mesh it came from.
+
+    A candidate is kept only if it has fewer irregular interior nodes than
+    ``out``, no more counting the boundary's, a worst element no worse than
+    ``min(bound, worst(out) - 0.01)`` and at most ``_RANGE_SLACK`` fewer edges
+    in range; against the mesh it came from (when that is not ``out``), a
+    worst element within 0.01 and edges in range within ``_RANGE_SLACK`` (a
+    beam step: its worst element within ``BEAM_SLACK``, its edges judged
+    against ``out`` only, since the polish puts many more in range than
+    ``out`` had and a later step would otherwise have to keep them all).
+    Each candidate is smoothed, repaired, worst-passed and (on a face of at
+    most ``BEAM_QUADS`` quads) polished before it is judged.
+    """
+
+    def __init__(self, loops, nb, size, opt, compiled, out, score0):
+        self.nb, self.size, self.opt, self.compiled = nb, size, opt, compiled
+        self.out, self.score0 = out, score0
+        self.bound = face_bound(loops)
+        self.need = min(self.bound, out[0] - _REAL_GAIN)
+        self.polish = ANNEAL_POLISH and len(out[2]) <= BEAM_QUADS
+
+    def __call__(self, start, start_score, Q, best_score, beam=False):
+        """``((worst, P, Q, h, split), score)`` of topology ``Q`` from ``start``, or None."""
+        nb, size, opt = self.nb, self.size, self.opt
+        Ps, _, hs = start[1], start[2], start[3]
+        if _valence_counts(Ps, Q, nb) >= best_score[:2]:
+            return None  # the repairs after smoothing add defects (pillows), seldom remove one
+        fixed = np.arange(len(Ps)) < nb
+        try:
+            P, Q, h = _smoothed(Ps.copy(), Q, hs.copy(), fixed, size, opt, self.compiled)
+        except MeshingError:
+            return None
+        if _valence_counts(P, Q, nb) >= best_score[:2]:
+            return None  # nor does the worst pass, which costs more than the rest: not run for it
+        worst = float(corner_jacobians(P, Q).min())
+        if opt.worst_pass and worst < self.bound:
+            P, Q, h = improve_worst(P, Q, h, nb, self.bound, compiled=self.compiled)
+            worst = float(corner_jacobians(P, Q).min())
+        floor = (self.need, self.score0[2] - _RANGE_SLACK)
+        if start is not self.out and not beam:  # a later round loses nothing against its start
+            floor = (
+                max(floor[0], start[0] - _REAL_GAIN),
+                max(floor[1], start_score[2] - _RANGE_SLACK),
+            )
+        elif start is not self.out:  # a beam step: its worst element as good within BEAM_SLACK
+            floor = (max(floor[0], start[0] - BEAM_SLACK), floor[1])
+        if self.polish:
+            if size.constant is None:
+                h = size(P)
+            if _regularity(P, Q, h, nb)[2] < floor[1] - _POLISH_REACH:
+                return None  # further from the floor than the polish ever takes it
+            P = range_polish(P, Q, np.arange(len(P)) < nb, size)
+            worst = float(corner_jacobians(P, Q).min())
+        if size.constant is None:
+            h = size(P)
+        score = _regularity(P, Q, h, nb)
+        if worst < floor[0] or score[2] < floor[1]:
+            return None
+        if score[0] >= self.score0[0] or score[1] > self.score0[1]:
+            return None
+        return (worst, P, Q, h, start[4]), score
+
+
+#: the polish and the beam descent (after a kept anneal) run on faces of at most
+#: this many quads (as_nist_ctc_01's two letter faces of about 180 quads: the
+#: polish alone cost 1.4 s there) ...
+BEAM_QUADS = 100
+#: ... in rounds, each a search of this depth and width, whose first meshes are
+#: smoothed and judged
+BEAM_ROUNDS = 8
+BEAM_DEPTH = 10
+BEAM_WIDTH = 30
+BEAM_CANDIDATES = 16
+#: how much worse than the mesh it starts from a beam step's worst element may be
+BEAM_SLACK = 0.02
+
+
+def _beam_descent(judge, best, best_score):
+    """``best`` or a more regular mesh from :func:`_beam.count_beam` searches, round by round.
+
+    The anneal stops where a 5 must travel several elements to the boundary
+    through meshes that each cost more; a beam search follows such paths (the
+    1 × 0.3 strip: 9 → 7 irregular interior nodes of 58). Each round searches
+    from the best mesh so far, smooths (and polishes) the ``BEAM_CANDIDATES``
+    meshes it found with the fewest irregular nodes (interior, then counting
+    the boundary's, then by cost) and keeps the best that ``judge`` accepts
+    and that is more regular (interior, then all nodes) than the start; the
+    rounds end when one keeps nothing.
+    """
+    nb = judge.nb
+    for _ in range(BEAM_ROUNDS):
+        start, start_score = best, best_score
+        Ps, Qs, fixed, cheap = _anneal_start(start, nb)
+        found, _ = count_beam(Ps, Qs, fixed, cheap, depth=BEAM_DEPTH, width=BEAM_WIDTH)
+        ranked = sorted(found, key=lambda f: (_valence_counts(Ps, f[2], nb), f[0]))
+        for _, _, Q in ranked[:BEAM_CANDIDATES]:
+            got = judge(start, start_score, Q, best_score, beam=True)
+            if got is not None and got[1][:2] + (-got[0][0],) < best_score[:2] + (-best[0],):
+                best, best_score = got
+        if best is start:
+            break
     return best
 
 

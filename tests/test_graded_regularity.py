@@ -140,7 +140,11 @@ def _counts(m):
 
 @pytest.mark.parametrize("name", sorted(STRIPS))
 def test_anneal_makes_the_graded_strips_more_regular(name):
-    """Measured 24.1 → 17.2 % (10 of 58) and 13.4 → 9.0 % (6 of 67); gmsh 11.3 and 12.3 %."""
+    """Measured 24.1 → 10.3 % (6 of 58) and 13.4 → 4.5 % (3 of 67); gmsh 11.3 and 12.3 %.
+
+    Before the polish and the beam descent (2026-12-24) the anneal alone gave
+    17.2 % (10 of 58) and 9.0 % (6 of 67): the 1 × 0.3 strip missed the bar.
+    """
     geom, size = _strip(name)
     on = cadquad.mesh(geom, size=size)
     off = cadquad.mesh(geom, size=size, anneal=False)
@@ -150,10 +154,9 @@ def test_anneal_makes_the_graded_strips_more_regular(name):
     assert q_on.inverted == 0 and on.quads.shape[1] == 4
     assert q_on.sj_min >= min(0.6, q_off.sj_min - 0.01)
     assert q_on.size_in_range >= q_off.size_in_range - 0.025
-    if name == "strip_04":  # issue 16's bar: at most as irregular as gmsh
-        assert q_on.irregular_fraction <= GMSH[name] < q_off.irregular_fraction
-    else:
-        assert q_on.irregular_fraction <= 0.21 < q_off.irregular_fraction
+    # issue 16's bar: at most as irregular as gmsh
+    assert q_on.irregular_fraction <= GMSH[name] < q_off.irregular_fraction
+    assert q_on.size_in_range >= 0.79
 
 
 def _count_cost(P, Q, fixed, cheap):
@@ -193,11 +196,13 @@ def test_count_anneal_keeps_a_conforming_mesh_and_never_costs_more():
 def test_anneal_rounds_go_on_from_the_best_mesh(monkeypatch):
     """A second round of runs from the smoothed best: the 1 × 0.3 strip 13 → 12 irregular nodes.
 
-    Measured (2026-12-22): 10 of 58 interior nodes either way, boundary nodes
-    in three quads 3 → 2, edges in range 79.7 → 81.3 %, worst SJ 0.628 → 0.629.
+    Measured (2026-12-24, candidates polished, no beam descent): 10 → 9 of 58
+    interior nodes, 3 boundary nodes in three quads either way, worst SJ
+    0.629 → 0.641, edges in range 91.1 → 89.1 %.
     """
     import cadquad._face as face
 
+    monkeypatch.setattr(face, "BEAM_ROUNDS", 0)  # the anneal's rounds alone
     geom, size = _strip("strip_03")
     more = cadquad.mesh(geom, size=size)
     monkeypatch.setattr(face, "ANNEAL_ROUNDS", 1)
@@ -207,3 +212,64 @@ def test_anneal_rounds_go_on_from_the_best_mesh(monkeypatch):
     assert in_more <= in_one and all_more < all_one
     assert q_more.inverted == 0 and q_more.sj_min >= min(0.6, q_one.sj_min - 0.01)
     assert q_more.size_in_range >= q_one.size_in_range - 0.025
+
+
+def test_range_polish_puts_more_edges_in_range_and_keeps_the_worst_corner():
+    """The 1 × 0.3 strip without the anneal: edges in range 80.7 → 90 % or more, boundary fixed."""
+    from cadquad._sizes import as_size_function
+    from cadquad._smooth import POLISH_SLACK, range_polish
+
+    geom, size = _strip("strip_03")
+    m = cadquad.mesh(geom, size=size, anneal=False)
+    P, Q = m.points[:, :2], m.quads
+    fixed = m.boundary
+    sf = as_size_function(size)
+    P1 = range_polish(P, Q, fixed, sf)
+    assert np.array_equal(P1[fixed], P[fixed])
+    before, after = corner_jacobians(P, Q).min(), corner_jacobians(P1, Q).min()
+    assert after >= min(before, 0.7) - POLISH_SLACK - 1e-12
+    q0 = cadquad.quality(m)
+    q1 = cadquad.quality(m.with_points(np.column_stack([P1, m.points[:, 2]])))
+    assert q0.size_in_range < 0.85 <= 0.9 <= q1.size_in_range
+
+
+def test_count_beam_finds_conforming_meshes_that_cost_less():
+    """Each mesh found: same boundary, edges in one or two quads, interior valences 3-6, cheaper."""
+    from cadquad._beam import count_beam
+
+    geom, size = _strip("strip_03")
+    m = cadquad.mesh(geom, size=size, anneal=False)
+    P, Q = m.points[:, :2], m.quads
+    edges, counts = unique_edges(Q)
+    fixed = np.zeros(len(P), dtype=bool)
+    fixed[edges[counts == 1].ravel()] = True
+    cheap = fixed & (P[:, 1] > 0.29)  # the coarse edge
+    found, (c0, inner0) = count_beam(P, Q, fixed, cheap, depth=6, width=30)
+    again, _ = count_beam(P, Q, fixed, cheap, depth=6, width=30)
+    assert found and len(found) == len(again)
+    assert all(np.array_equal(a[2], b[2]) for a, b in zip(found, again))  # deterministic
+    assert c0 == _count_cost(P, Q, fixed, cheap)
+    boundary = {tuple(e) for e in edges[counts == 1]}
+    for cost, inner, Q1 in found:
+        assert cost < c0 or inner < inner0
+        assert cost == pytest.approx(_count_cost(P, Q1, fixed, cheap))
+        e1, c1 = unique_edges(Q1)
+        assert c1.max() == 2 and {tuple(e) for e in e1[c1 == 1]} == boundary
+        val = np.bincount(Q1.ravel(), minlength=len(P))
+        inner_nodes = ~fixed & (val > 0)
+        assert val[inner_nodes].min() >= 3 and val[inner_nodes].max() <= 6
+        assert np.count_nonzero(val[inner_nodes] != 4) == inner
+
+
+def test_beam_descent_takes_the_strip_below_gmsh(monkeypatch):
+    """The 1 × 0.3 strip: 9 → 6 irregular interior nodes of 58 by the beam descent (gmsh 11/97)."""
+    import cadquad._face as face
+
+    geom, size = _strip("strip_03")
+    with_beam = cadquad.mesh(geom, size=size)
+    monkeypatch.setattr(face, "BEAM_ROUNDS", 0)
+    without = cadquad.mesh(geom, size=size)
+    (in_beam, all_beam), (in_without, all_without) = _counts(with_beam), _counts(without)
+    assert in_beam <= 6 < in_without and all_beam <= all_without
+    q = cadquad.quality(with_beam)
+    assert q.inverted == 0 and q.sj_min >= 0.6 and q.size_in_range >= 0.79
