@@ -65,7 +65,8 @@ def test_catalogue_faces_under_the_bound_reach_it(name):
     ``rect_hole_coarse`` needs the angle swaps (0.552 without them).
     """
     d = CATALOGUE[name]
-    off = cadquad.mesh(d.geometry, size=d.size, worst_pass=False)
+    # without the anneal too: its candidates' range polish lifts rail_coarse to 0.628 alone
+    off = cadquad.mesh(d.geometry, size=d.size, worst_pass=False, anneal=False)
     on = cadquad.mesh(d.geometry, size=d.size)
     assert cadquad.quality(off).sj_min < 0.6 - 1e-3
     q = cadquad.quality(on)
