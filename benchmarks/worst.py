@@ -14,6 +14,18 @@ domain's wall time and the part of it spent in the worst-element pass.
     python benchmarks/worst.py --png docs/     # a picture of each domain's worst spot
     python benchmarks/worst.py gear strip_03   # some cases only
     python benchmarks/worst.py --real --faces  # and every face under its bound, one a row
+    python benchmarks/worst.py --parts /work/parts --only bolt --div 30 --png out/
+                                               # STEP parts of a folder (or files), face by face
+
+With ``--parts`` every face of each part is judged *on the part*: its corners'
+scaled Jacobians signed by the surface normal at the quad's centre (as
+``cadquad.quality`` does), against a bound from its corners' angles on the
+part (the sum of the quads' angles at each boundary node), beside the same in
+the plane the face was meshed in (its layout, where the worst pass works); a
+face is under its bound if either is. Each such face is printed with its
+surface kind, layout, both bounds and SJs, and a named cause at its worst
+corner (:func:`cause`); ``--png`` draws it in its layout plane, coloured by the
+SJ on the part.
 
 A B-rep face meshed more than once (a repair round re-meshes the faces whose
 edges changed) counts once, as its last mesh. Nothing here asserts: the
@@ -200,6 +212,171 @@ def _real_part(path: Path):
     cadquad.mesh(str(path), size=bbox_diagonal(path) / 60, errors="skip")
 
 
+def _part(path: Path, div: float):
+    """One STEP part at ``h = diagonal / div``, faces that fail skipped; its mesh."""
+    return cadquad.mesh(str(path), size=bbox_diagonal(path) / div, errors="skip")
+
+
+def corner_measures(P3, Q, normals):
+    """Per corner of ``Q``: scaled Jacobian and angle (radians) about ``normals``."""
+    C = P3[Q]
+    e1 = np.roll(C, -1, axis=1) - C
+    e2 = np.roll(C, 1, axis=1) - C
+    cr = np.einsum("mkc,mc->mk", np.cross(e1, e2), normals)
+    dot = np.einsum("mkc,mkc->mk", e1, e2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sj = cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))
+    return np.where(np.isfinite(sj), sj, -1.0), np.arctan2(cr, dot) % (2 * np.pi)
+
+
+def bound_of(theta_min: float) -> float:
+    """``face_bound``'s rule for a sharpest corner ``theta_min`` (radians)."""
+    return min(0.6, 0.9 * math.sin(min(theta_min, math.pi / 2)))
+
+
+def cause(fm, sj, ang, flat_ok: bool) -> str:
+    """A name for what holds a face's worst corner under its bound (on the part).
+
+    ``sj``, ``ang``: the face's corner SJs and angles on the part; ``flat_ok``:
+    its layout-plane mesh is at its bound (then the lifting is the cause).
+    """
+    Q = np.asarray(fm.quads)
+    q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
+    b = int(Q[q, c])
+    onb = np.asarray(fm.edge_ids) >= 0
+    val = np.bincount(Q.ravel(), minlength=len(onb))
+    theta = np.bincount(Q.ravel(), weights=ang.ravel(), minlength=len(onb))
+    if flat_ok:
+        return f"lifted (flat at bound; layout distortion {fm.distortion:.2f})"
+    if onb[Q[q]].all():
+        return "quad on boundary nodes only"
+    if onb[b]:
+        t = math.degrees(theta[b])
+        ideal = max(1, round(t / 90))
+        if val[b] > ideal:
+            return f"boundary node {t:.0f}° in {val[b]} quads"
+        if val[b] < ideal:
+            return f"obtuse boundary corner {t:.0f}° in {val[b]} quad(s)"
+        return f"boundary node {t:.0f}° in {val[b]} quad(s), corner {math.degrees(ang[q, c]):.0f}°"
+    far = [int(n) for n in Q[q] if onb[n]]
+    tag = f"interior node, valence {val[b]}"
+    return tag + (f", quad touches boundary ({len(far)} nodes)" if far else "")
+
+
+def part_faces(name: str, mesh) -> list[dict]:
+    """Every face of ``mesh`` judged on the part and in its layout (see the module doc)."""
+    rows = []
+    P = np.asarray(mesh.points, dtype=float)
+    for fid, fm in sorted(mesh.faces.items()):
+        Q = np.asarray(fm.quads)
+        if not len(Q):
+            continue
+        sj, ang = corner_measures(P[np.asarray(fm.nodes)], Q, fm.normals())
+        onb = np.asarray(fm.edge_ids) >= 0
+        theta = np.bincount(Q.ravel(), weights=ang.ravel(), minlength=len(onb))
+        b3 = bound_of(float(theta[onb].min())) if onb.any() else 0.6
+        rec = _faces.get(fid)
+        fb, fsj = (rec[0], rec[1]) if rec is not None else (b3, float(sj.min()))
+        s3 = float(sj.min())
+        row = dict(part=name, fid=fid, kind=fm.surface, layout=fm.flattening or "plane")
+        row.update(quads=len(Q), bound=b3, sj=s3, fbound=fb, fsj=fsj)
+        row["under"] = s3 < b3 - 1e-9 or fsj < fb - 1e-9
+        row["cause"] = cause(fm, sj, ang, fsj >= fb - 1e-9) if row["under"] else ""
+        row["rec"] = rec
+        row["sjq"] = sj.min(1)
+        rows.append(row)
+    return rows
+
+
+def _face_picture(path, row):
+    """A face's layout-plane mesh (as recorded) coloured by each quad's SJ on the part."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.figure import Figure
+
+    P, Q = row["rec"][2], row["rec"][3]
+    sjq = row["sjq"] if len(row["sjq"]) == len(Q) else row["rec"][5]
+    fig = Figure(figsize=(11, 5.5), dpi=90)
+    q = int(np.argmin(sjq))
+    at = P[Q[q]].mean(0)
+    span = 3 * float(np.ptp(P[Q[q]], axis=0).max())
+    for k in range(2):  # the whole face, and framed on its worst quad
+        ax = fig.add_subplot(1, 2, k + 1)
+        pc = PolyCollection(P[Q], array=sjq, cmap="RdYlGn", clim=(0, 1))
+        pc.set_edgecolor("k")
+        pc.set_linewidth(0.3 + 0.5 * k)
+        ax.add_collection(pc)
+        ax.plot(*P[Q[q]].T, "b.", ms=6)
+        ax.autoscale_view()
+        if k:
+            ax.set_xlim(at[0] - span, at[0] + span)
+            ax.set_ylim(at[1] - span, at[1] + span)
+        ax.set_aspect("equal")
+    fig.suptitle(
+        f"{row['part']} face {row['fid']} ({row['kind']}, {row['layout']}): "
+        f"SJ {row['sj']:.3f} / bound {row['bound']:.3f}; {row['cause']}",
+        fontsize=8,
+    )
+    fig.colorbar(pc, ax=ax, shrink=0.6)
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def run_parts(args) -> int:
+    """``--parts``: each STEP part's faces under their bound, one a row."""
+    paths = []
+    for p in args.parts:
+        p = Path(p)
+        paths += sorted(p.glob("*.st*p")) if p.is_dir() else [p]
+    if args.only:
+        paths = [p for p in paths if any(o in p.name for o in args.only)]
+    if args.png:
+        args.png.mkdir(parents=True, exist_ok=True)
+    summary, under_rows = [], []
+    for path in paths:
+        _faces.clear()
+        _pass_time[0] = 0.0
+        t0 = time.process_time()
+        try:
+            mesh = _part(path, args.div)
+        except Exception as exc:  # a failure is a result
+            summary.append(f"| {path.stem} | FAILED {type(exc).__name__}: {exc} |")
+            continue
+        cpu = time.process_time() - t0
+        rows = part_faces(path.stem, mesh)
+        under = [r for r in rows if r["under"]]
+        worst = min(rows, key=lambda r: r["sj"] - r["bound"])
+        low = min(rows, key=lambda r: r["sj"])
+        summary.append(
+            f"| {path.stem} | {len(rows)} | {len(under)} | {low['sj']:.3f} ({low['fid']}, "
+            f"bound {low['bound']:.3f}) | {worst['fid']} | {worst['sj']:.3f} "
+            f"| {worst['bound']:.3f} | {cpu:.2f} "
+            f"| {_pass_time[0]:.2f} |"
+        )
+        print(summary[-1], flush=True)
+        for r in sorted(under, key=lambda r: r["sj"] - r["bound"]):
+            under_rows.append(
+                f"| {r['part']} | {r['fid']} | {r['kind']} | {r['layout']} | {r['quads']} "
+                f"| {r['bound']:.3f} | {r['sj']:.3f} | {r['fbound']:.3f} | {r['fsj']:.3f} "
+                f"| {r['cause']} |"
+            )
+            if args.png and r["rec"] is not None:
+                _face_picture(args.png / f"{r['part']}_f{r['fid']}.png", r)
+    print()
+    print(f"h = diagonal / {args.div:g}; SJ and bound on the part (and in the layout plane)")
+    print()
+    print(
+        "| part | faces | under bound | worst SJ (face, bound) | furthest under: face | SJ "
+        "| bound | CPU s | pass s |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("\n".join(summary))
+    print()
+    print("| part | face | surface | layout | quads | bound | SJ | flat bound | flat SJ | cause |")
+    print("|---|---:|---|---|---:|---:|---:|---:|---:|---|")
+    print("\n".join(under_rows))
+    return 0
+
+
 def _picture(path, name, P, Q, at, sjq, bound):
     from matplotlib.collections import PolyCollection
     from matplotlib.figure import Figure
@@ -233,8 +410,13 @@ def main(argv=None) -> int:
     ap.add_argument("--no-examples", action="store_true")
     ap.add_argument("--png", type=Path, help="a picture of each domain's worst spot here")
     ap.add_argument("--faces", action="store_true", help="then every face under its bound")
+    ap.add_argument("--parts", nargs="+", help="STEP files or folders: their faces, judged")
+    ap.add_argument("--only", nargs="+", help="with --parts: names containing one of these")
+    ap.add_argument("--div", type=float, default=60, help="with --parts: h = diagonal / div")
     args = ap.parse_args(argv)
     _install()
+    if args.parts:
+        return run_parts(args)
     jobs = []
     for name, d in CATALOGUE.items():
         jobs.append((name, lambda d=d: cadquad.mesh(d.geometry, size=d.size)))

@@ -100,6 +100,7 @@ from ._brepface import (
     on_surface,
     orient_loops,
     sliver_plane,
+    surface_worst,
     transfer,
     trouble,
     validate_loops,
@@ -411,10 +412,13 @@ def mesh_brep(
             if fid not in results:
                 return None
             pts, quads = results[fid][1:3]
+            if fid in lifted:  # a curved face: judged on its surface, its corner in 3-D
+                got = surface_worst(prepared[fid], disc.point_array(), lifted[fid])
+                return (*got, len(quads))
             sj = _jacobians(pts, quads)
             q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
             bound = face_bound([uv for *_, uv in prepared[fid]])
-            return float(sj[q, c]), bound, pts[quads[q, c]]
+            return float(sj[q, c]), bound, pts[quads[q, c]], len(quads)
 
         last = {}  # the meshes of the last remesh, and their loops
 
@@ -441,7 +445,12 @@ def mesh_brep(
                 return None
             last.clear()
             last.update(loops=loops, out=out, up=up)
-            return {f: float(_jacobians(r[1], r[2]).min()) for f, r in out.items()}
+            return {
+                f: surface_worst(loops[f], points, up[f])[0]
+                if f in up
+                else float(_jacobians(r[1], r[2]).min())
+                for f, r in out.items()
+            }
 
         def keep():
             prepared.update(last["loops"])

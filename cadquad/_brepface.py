@@ -9,7 +9,7 @@
 - :func:`mesh_face_job`: one face through :func:`cadquad._face.mesh_face_loops`
   (picklable, for worker processes);
 - :func:`on_surface`: a curved face's flat mesh put on its surface and checked
-  in its tangent planes;
+  in its tangent planes; :func:`surface_worst`: its worst corner and bound there;
 - :func:`transfer`: a representative face's mesh moved onto a located copy.
 """
 
@@ -220,6 +220,45 @@ def on_surface(face, loops, points, fid, pts2d, quads, exc):
         )
         return (fid, None, None, err), None
     return (fid, pts2d, quads, None), (inner, quads, normals)
+
+
+def _surface_corners(loops, points, inner, quads, normals):
+    """A lifted face's model points, and per corner its scaled Jacobian and angle
+    (radians) in the tangent plane at the quad's centre (as :func:`on_surface`)."""
+    P = np.vstack([points[np.concatenate([ids for ids, *_ in loops])], inner])
+    C = P[quads]
+    e1 = np.roll(C, -1, axis=1) - C
+    e2 = np.roll(C, 1, axis=1) - C
+    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        sj = cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))
+    ang = np.arctan2(cr, np.einsum("mkj,mkj->mk", e1, e2)) % (2 * np.pi)
+    return P, np.where(np.isfinite(sj), sj, -1.0), ang
+
+
+def surface_worst(loops, points, lifted):
+    """A curved face's worst corner judged on its surface: ``(SJ, bound, model point)``.
+
+    A layout that is not isometric (the arc-length layouts of B-splines, a
+    power map) or a quad spanning a large turn of the surface can leave the
+    flat mesh at its bound and the lifted one under it (as_0049_control_arm's
+    8-quad B-spline faces: 0.62 flat, 0.43 on the part). The bound is issue
+    16's ``min(0.6, 0.9 sin θ_min)`` with ``θ_min`` the sharpest boundary
+    corner on the surface (the sum of its quads' angles at the node, at most
+    90°), and no higher than the flat loops' (:func:`cadquad._worst.face_bound`),
+    since a layout can also blunt a corner. ``lifted`` is what :func:`on_surface`
+    returns: ``(interior points, quads, normals)``.
+    """
+    from ._worst import face_bound
+
+    inner, quads, normals = lifted
+    P, sj, ang = _surface_corners(loops, points, inner, quads, normals)
+    nb = sum(len(ids) for ids, *_ in loops)
+    theta = np.bincount(quads.ravel(), weights=ang.ravel(), minlength=len(P))[:nb]
+    theta_min = min(float(theta.min()), np.pi / 2)
+    bound = min(0.6, 0.9 * float(np.sin(theta_min)), face_bound([uv for *_, uv in loops]))
+    q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
+    return float(sj[q, c]), bound, P[quads[q, c]]
 
 
 def match_points(a: np.ndarray, b: np.ndarray, tol: float):

@@ -50,6 +50,10 @@ _MOST_SPOTS = 64
 #: its worst corner (in sizes), at most this many of them (each try meshes the faces on it)
 _MEND_NEAR = 2.0
 _MEND_MOST = 6
+#: ... on a curved face of at most this many quads (the small faces its boundary holds:
+#: as_0049_control_arm's 8-quad B-splines, occt_bm2_lever's 60-quad cylinder; the tea
+#: cup's 59-99-quad B-splines tried their edges in vain, 3.3 s of CPU -> 5.9 s)
+_MEND_CURVED = 64
 
 
 @dataclass
@@ -480,11 +484,17 @@ class Discretization:
         A small face's quads are held by its boundary nodes: one segment on a
         10-long side beside a 5-deep notch (as_ANC101 face 41, 0.585), two on a
         letter's 180° turn whose inner side has one (as_nist_ctc_01 face 134, 0.547);
-        no motion of the free nodes mends them. ``worst(fid)`` is a meshed face's
-        ``(worst SJ, bound, worst corner in its frame)``, or None; ``remesh(fids)``
-        meshes those faces again with the nodes as they are now and returns
-        ``{fid: worst SJ}``, or None if one failed; ``keep()`` puts the last meshes
-        in place of the faces' own. The edges of a planar face under its bound
+        no motion of the free nodes mends them. The same holds on curved faces
+        (occt_bug27693_cornetta's 8-quad B-spline faces, a 55° corner in two quads),
+        and there a quad can also be at the bound in the layout and under it on the
+        surface: a curved face is judged on its surface (``_brepface.surface_worst``).
+        ``worst(fid)`` is a meshed face's ``(worst SJ, bound, worst corner, quads)``,
+        the corner in the plane's frame on a planar face and in model space on a
+        curved one (tried only up to :data:`_MEND_CURVED` quads), or None;
+        ``remesh(fids)`` meshes those faces again with the nodes as they are now and
+        returns ``{fid: worst SJ}`` (judged the same way), or None if one failed;
+        ``keep()`` puts the last meshes in place of the faces' own. The edges of a
+        face under its bound
         nearest its worst corner (within :data:`_MEND_NEAR` sizes, at most
         :data:`_MEND_MOST`, untied by the strips) are tried in turn with two more
         segments (every face's parity kept), the face alone first; the first that
@@ -500,18 +510,19 @@ class Discretization:
         wires = wires_of(self.model.faces)
         changed, stale = [], set()
         for fid, face in sorted(self.model.faces.items()):
-            got = worst(fid) if face.smap is None else None
+            got = worst(fid)
             if got is None or got[0] >= got[1] - 1e-9:
                 continue
-            _, bound, at = got
+            _, bound, at, quads = got
+            if face.smap is not None and quads > _MEND_CURVED:
+                continue
             wire = sorted({e for w in face.wires for e, _ in w} - tied)
             near = []
             for e in wire:
                 users = faces_using(wires, [e])
                 if any(worst(f) is None for f in users) or edges[e].nodes is None:
                     continue
-                p = edges[e].points - face.origin
-                d = float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
+                d = _distance(face, edges[e].points, at)
                 if d <= _MEND_NEAR * float(edges[e].h.min()):
                     near.append((d, e))
             done = False
@@ -692,3 +703,12 @@ class Discretization:
         self.place(n, sorted(changed))
         self.repaired |= set(faces_using(wires_of(self.model.faces), changed))
         return changed
+
+
+def _distance(face, points, at) -> float:
+    """Distance from model ``points`` to a face's worst corner ``at``: in the plane's
+    frame on a planar face, in model space on a curved one (judged on its surface)."""
+    if face.smap is not None:
+        return float(np.linalg.norm(points - at, axis=1).min())
+    p = points - face.origin
+    return float(np.hypot(p @ face.x_axis - at[0], p @ face.y_axis - at[1]).min())
