@@ -380,7 +380,7 @@ class Discretization:
         second of each pair at its partner's projections; an edge facing a chain of edges
         at the chain's, and bands of straight edges split on both sides at their spans'
         nodes (:mod:`cadquad._strips`). Returns the pairs, chains and bands."""
-        from ._strips import Strips, strip_bands, strip_chains, strip_pairs
+        from ._strips import Strips, graded_pairs, strip_bands, strip_chains, strip_pairs
 
         faces = list(faces)
         pairs = strip_pairs(self.model, faces)
@@ -389,6 +389,7 @@ class Discretization:
         bands = strip_bands(self.model, faces, taken)
         if pairs or chains or bands:
             self.strips = Strips(pairs, self.eids, self.model.edges, chains, bands)
+            self.strips.graded = graded_pairs(self.model, pairs)
         return pairs, chains, bands
 
     def place(self, n, eids, on_error=None):
@@ -680,7 +681,7 @@ class Discretization:
         partner = self.model.edges[self.strips.parent[edge.eid]]
         if partner.nodes is None:
             return None
-        return projected_lengths(partner.points, edge)
+        return projected_lengths(partner.points, edge, edge.eid in self.strips.graded)
 
     def point_array(self) -> np.ndarray:
         if self._array is None:

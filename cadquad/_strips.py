@@ -61,6 +61,9 @@ OVERHANG = 1.5
 #: ... with sizes along both within this ratio (a graded strip keeps its own placement;
 #: a chain's edge, the sizes across from each other: a screw's flank graded at its end)
 GRADED = 1.5
+#: ... unless the strip is narrower than this fraction of the size (median over the
+#: samples) and graded alike on both sides (:func:`_hairline`)
+HAIRLINE = 0.25
 #: ... and ideal segment counts within this ratio (one count must suit both: their
 #: geometric mean is within ``sqrt(COUNTS)``, 12 %, of each; staggered nodes across a
 #: strip narrower than the size shear its quads far more than that)
@@ -113,6 +116,21 @@ def _cover(pa, ha, pb, length):
     ok = (dist < ha) & (np.abs(np.einsum("ij,ij->i", ta, tang)) > PARALLEL)
     cover = float(ok.mean())
     return cover if (1.0 - cover) * length <= OVERHANG * float(ha.max()) else 0.0
+
+
+def _hairline(ta, tb) -> bool:
+    """Whether a graded pair bounds a strip far narrower than its size, graded alike.
+
+    Staggered nodes across a strip :data:`HAIRLINE` of the size wide shear its
+    quads to nothing (occt_OCC2368's 0.1-wide ring on a cone, graded 0.2 to 6.9
+    along: SJ 0.11 at h = diagonal / 30), so such a pair is matched even when
+    graded along, if the sizes across from each other are within :data:`GRADED`
+    (``ta``, ``tb``: samples and sizes, :func:`_thinned`).
+    """
+    dist, *_ = _feet(ta[0], tb[0])
+    if float(np.median(dist / ta[1])) > HAIRLINE:
+        return False
+    return _graded(ta, tb) <= GRADED
 
 
 def _graded(ta, tb, both=True) -> float:
@@ -192,7 +210,9 @@ def strip_pairs(model, faces) -> list[tuple[int, int]]:
                     continue  # a corner between them: a wedge, not a strip
                 if (box[a][0] > box[b][1]).any() or (box[b][0] > box[a][1]).any():
                     continue
-                if max(pad[a], pad[b]) > GRADED * min(low[a], low[b]):
+                if max(pad[a], pad[b]) > GRADED * min(low[a], low[b]) and not _hairline(
+                    thin[a], thin[b]
+                ):
                     continue
                 if max(ea.nstar, eb.nstar) > COUNTS * min(ea.nstar, eb.nstar):
                     continue
@@ -231,7 +251,20 @@ def overhang_steps(a, b) -> int:
     return int(ends_b.sum()) - int(ends_a.sum())
 
 
-def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
+def graded_pairs(model, pairs) -> set[int]:
+    """The edges of ``pairs`` graded along past :data:`GRADED` (paired as :func:`_hairline`
+    strips only), whose projections :func:`projected_lengths` spaces by the partner's."""
+    out = set()
+    for a, b in pairs:
+        ea, eb = model.edges[a], model.edges[b]
+        if max(float(ea.h.max()), float(eb.h.max())) > GRADED * min(
+            float(ea.h.min()), float(eb.h.min())
+        ):
+            out |= {a, b}
+    return out
+
+
+def projected_lengths(points: np.ndarray, edge, graded: bool = False) -> np.ndarray | None:
     """Arc lengths along ``edge`` (its nodes ``0 .. edge.n``) matching the nodes ``points`` of
     its partner (in its own order), or None when the projections are not usable.
 
@@ -242,11 +275,17 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
     of its overhang spread at :data:`GAP` of the mean segment. Closed edges: all ``n``
     partner nodes projected, the one nearest the edge's vertex moved onto it.
     Projections closer than :data:`GAP` of the mean segment to each other or
-    to the ends are refused.
+    to the ends are refused; ``graded`` (an edge of :func:`graded_pairs`), of the
+    partner's smallest segment if that is less.
     """
     n = edge.n
     length = float(edge.s[-1])
     _, _, s = _nearest(points, edge.samples, edge.s)
+    gap = GAP * length / n
+    if graded:  # a hairline strip graded along (graded_pairs: occt_OCC2368's ring on a
+        # cone): its nodes crowd where the size is small, and a gap of the mean segment
+        # would refuse them all; the partner's own smallest segment there instead
+        gap = min(gap, GAP * float(np.linalg.norm(np.diff(points, axis=0), axis=1).min()))
     if edge.closed:
         if len(points) - 1 != n:
             return None
@@ -264,7 +303,6 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
     else:
         if not (np.all(np.diff(s) >= 0) or np.all(np.diff(s) <= 0)):
             return None
-        gap = GAP * length / n
         every = np.sort(s)
         # the partner's nodes, its vertices too (beyond an L-corner's overhang of this
         # edge, a vertex of the shorter side is a node of the longer), off the ends
@@ -284,7 +322,7 @@ def projected_lengths(points: np.ndarray, edge) -> np.ndarray | None:
                 s[k] = min(s[k], s[k + 1] - gap)
         else:
             return None
-    if np.diff(s).min() < GAP * length / n * (1 - 1e-9):
+    if np.diff(s).min() < gap * (1 - 1e-9):
         return None
     return s
 
@@ -738,6 +776,8 @@ class Strips:
         # side, whose vertices are nodes of the outer one), each next edge placed by
         # the projection of the edge it was reached from
         self.parent: dict[int, int] = {}
+        #: edges placed with the partner's spacing (:func:`graded_pairs`), set by the caller
+        self.graded: set[int] = set()
         self.order: list[int] = []
         seen = set()
         for e in sorted(adj, key=lambda e: (lengths[e], e)):

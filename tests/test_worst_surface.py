@@ -1,8 +1,9 @@
-"""Curved faces judged on their surface by issue 16's count mending (``surface_worst``).
+"""Curved faces under issue 16's bound ``min(0.6, 0.9 sin θ_min)`` on unseen parts.
 
-Two small B-spline faces cut out of unseen parts (benchmarks/extra-step/robust/TESTED.tsv),
-meshed alone at their part's h = bounding-box diagonal / 60. Before, ``mend_counts`` tried
-planar faces only, so these kept a worst corner under the bound ``min(0.6, 0.9 sin θ_min)``.
+Small faces cut out of them (benchmarks/extra-step/robust/TESTED.tsv), meshed alone at
+their part's h. Before, ``mend_counts`` tried planar faces only (now a curved face is
+judged on its surface, ``_brepface.surface_worst``), and a strip far narrower than h but
+graded along was never matched across (``_strips._hairline``).
 """
 
 from __future__ import annotations
@@ -59,3 +60,14 @@ def test_surface_worst_measures_about_the_surface_normal():
     tilted = np.array([[1.0, 0.0, 0.0]])  # about the normal at one edge: a slanted view
     sj2, *_ = surface_worst(loops, points, (np.zeros((0, 3)), quads, tilted))
     assert sj2 == pytest.approx(np.cos(np.pi / 4), rel=1e-9)
+
+
+def test_a_hairline_ring_graded_along_gets_its_nodes_matched_across():
+    # occt_OCC2368 face 17, at its part's h = diagonal / 30: a ring 0.1 wide round a cone
+    # (both sides closed edges, 132 long), its size graded 0.2 to 6.9 along by the part's
+    # curvature. Graded strips were left unmatched and a gap of the mean segment (1.8)
+    # refused the crowded projections anyway: staggered nodes across, SJ 0.114.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(PARTS / "occt_OCC2368_face17.step", size=6.8718)
+    assert cadquad.quality(m).sj_min > 0.9
