@@ -22,7 +22,7 @@ scaled Jacobians signed by the surface normal at the quad's centre (as
 ``cadquad.quality`` does), against a bound from its corners' angles on the
 part (the sum of the quads' angles at each boundary node), beside the same in
 the plane the face was meshed in (its layout, where the worst pass works); a
-face is under its bound if either is. Each such face is printed with its
+face is under its bound if it is so on the part. Each such face is printed with its
 surface kind, layout, both bounds and SJs, and a named cause at its worst
 corner (:func:`cause`); ``--png`` draws it in its layout plane, coloured by the
 SJ on the part.
@@ -280,7 +280,7 @@ def part_faces(name: str, mesh) -> list[dict]:
         s3 = float(sj.min())
         row = dict(part=name, fid=fid, kind=fm.surface, layout=fm.flattening or "plane")
         row.update(quads=len(Q), bound=b3, sj=s3, fbound=fb, fsj=fsj)
-        row["under"] = s3 < b3 - 1e-9 or fsj < fb - 1e-9
+        row["under"] = s3 < b3 - 1e-9  # on the part; the layout's judgement beside it
         row["cause"] = cause(fm, sj, ang, fsj >= fb - 1e-9) if row["under"] else ""
         row["rec"] = rec
         row["sjq"] = sj.min(1)
