@@ -16,7 +16,8 @@ domain's wall time and the part of it spent in the worst-element pass.
     python benchmarks/worst.py --real --faces  # and every face under its bound, one a row
 
 A B-rep face meshed more than once (a repair round re-meshes the faces whose
-edges changed) counts once, as its last mesh. Nothing here asserts: the
+edges changed) counts once, as the mesh it keeps (its recording whose loops are
+the face's final loops; else its last). Nothing here asserts: the
 numbers are printed for people to read.
 """
 
@@ -48,6 +49,7 @@ ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "real-step"
 
 _faces: dict = {}  # B-rep face id (or a running number) -> its last recording
+_by_loops: dict = {}  # (B-rep face id, its loops' bytes) -> its recording (see _kept)
 _current = {"fid": None, "depth": 0}
 
 
@@ -63,7 +65,28 @@ def _recording(fn):
             q, c = np.unravel_index(int(np.argmin(sj)), sj.shape)
             key = _current["fid"] if _current["fid"] is not None else ("face", len(_faces))
             _faces[key] = (face_bound(loops), float(sj.min()), P, Q, P[Q[q, c]], sj.min(1))
+            if _current["fid"] is not None:
+                _by_loops[(key, _loops_key(loops))] = _faces[key]
         return P, Q, h
+
+    return wrapped
+
+
+def _loops_key(loops) -> bytes:
+    return np.concatenate([np.asarray(x, dtype=np.float64) for x in loops]).tobytes()
+
+
+def _kept(fn):
+    """``_brep._assembled`` recording each face as the mesh it keeps: count mending takes a
+    face's mesh again from its memo, without meshing it, when the edges it tried go back."""
+
+    def wrapped(model, disc, prepared, *args):
+        for fid, loops in prepared.items():
+            got = _by_loops.get((fid, _loops_key([uv for *_, uv in loops])))
+            if got is not None:
+                _faces[fid] = got
+        _by_loops.clear()
+        return fn(model, disc, prepared, *args)
 
     return wrapped
 
@@ -87,6 +110,7 @@ def _install():
     _face.mesh_face_loops = rec
     _api.mesh_face_loops = rec
     _brep.mesh_face_job = _face_job(_brep.mesh_face_job)
+    _brep._assembled = _kept(_brep._assembled)
     improve = _face.improve_worst
 
     depth = [0]  # the pass re-splits regions through the face pipeline, and its pass

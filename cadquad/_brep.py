@@ -299,8 +299,11 @@ def mesh_brep(
                 tick()
             yield r
 
+    made_in: dict[int, bool] = {}  # face -> whether its mesh in results was made in_repair
+
     def run(fids, count=True):
         jobs = [job(fid) for fid in fids]
+        made_in.update((fid, in_repair) for fid in fids)
         if not jobs:
             return []
         if workers is not None and workers > 1:
@@ -417,6 +420,7 @@ def mesh_brep(
             return float(sj[q, c]), bound, pts[quads[q, c]]
 
         last = {}  # the meshes of the last remesh, and their loops
+        memo = _memo(prepared, disc.point_array(), results, lifted, made_in)
 
         def remesh(fids):
             points = disc.point_array()
@@ -428,17 +432,22 @@ def mesh_brep(
                     validate_loops(face, [uv for *_, uv in loops[fid]])
             except CadquadError:
                 return None
+            keys = {f: _memo_key(f, loops[f], points, in_repair) for f in fids}
             saved = {f: prepared[f] for f in fids}
             prepared.update(loops)  # what job() reads
             try:
-                out = {f: mesh_face_job(job(f)) for f in fids}
+                for f in fids:
+                    if keys[f] not in memo:
+                        r, lift = mesh_face_job(job(f)), None
+                        if r[3] is None and model.faces[f].smap is not None:
+                            r, lift = on_surface(model.faces[f], loops[f], points, *r)
+                        memo[keys[f]] = (r, lift)
+                    out[f], up[f] = memo[keys[f]]
             finally:
                 prepared.update(saved)
-            for fid, r in out.items():
-                if r[3] is None and model.faces[fid].smap is not None:
-                    out[fid], up[fid] = on_surface(model.faces[fid], loops[fid], points, *r)
             if any(r[3] is not None for r in out.values()):
                 return None
+            up = {f: v for f, v in up.items() if v is not None}
             last.clear()
             last.update(loops=loops, out=out, up=up)
             return {f: float(_jacobians(r[1], r[2]).min()) for f, r in out.items()}
@@ -464,6 +473,28 @@ def mesh_brep(
             exc = type(exc)(f"{exc} (after {rnd} round(s) of local size reduction)")
         fail(fid, exc)
     return _assembled(model, disc, prepared, lifted, results, sf, failed)
+
+
+def _memo_key(fid, loops, points, in_repair) -> tuple:
+    """What a face's mesh depends on while the counts are mended: its loops (each node's
+    edge, curve parameter, model point and face-frame coordinates; an edge placed again
+    with the same count gets the same nodes under new ids) and the options of the round
+    (the size caps no longer change then)."""
+    ids = np.concatenate([i for i, *_ in loops])
+    parts = [points[ids]] + [np.concatenate([loop[k] for loop in loops]) for k in (1, 2, 3)]
+    return fid, *(np.ascontiguousarray(p).tobytes() for p in parts), in_repair
+
+
+def _memo(prepared, points, results, lifted, made_in) -> dict:
+    """The meshes count mending starts from, by :func:`_memo_key`: a face whose tried
+    edges were put back gets its mesh again without meshing it (the same job gives the
+    same mesh, bit for bit), and a face tried alone is not meshed again with its
+    neighbours. Faces moved from a located copy (``transfer``) were not meshed: left out."""
+    return {
+        _memo_key(f, prepared[f], points, made_in[f]): (results[f], lifted.get(f))
+        for f in results
+        if f in made_in
+    }
 
 
 def _jacobians(pts, quads):

@@ -133,3 +133,41 @@ def test_faces_at_their_bound_are_not_mended(monkeypatch):
     again = _mesh(shape, 7.0)
     assert not calls
     assert np.array_equal(again.points, m.points) and np.array_equal(again.quads, m.quads)
+
+
+def test_mending_meshes_no_boundary_twice(monkeypatch):
+    # count mending tries an edge on the face alone, then with its neighbours, and puts
+    # back the edges it does not keep: the face's mesh with the same boundary (and the
+    # mesh a face had before a try) comes from the driver's memo, not from meshing it
+    # again, and the result is the mesh meshing again gives
+    from cadquad import _brep
+    from cadquad._edgenodes import Discretization
+
+    shape = _hairpin_groove()
+    seen, again, in_mend = set(), [], [False]
+    job, mend = _brep.mesh_face_job, Discretization.mend_counts
+
+    def counted(j):
+        key = (j[0], np.concatenate(j[1]).tobytes(), j[4])
+        if in_mend[0] and key in seen:
+            again.append(j[0])
+        seen.add(key)
+        return job(j)
+
+    def flagged(self, *args):
+        in_mend[0] = True
+        try:
+            return mend(self, *args)
+        finally:
+            in_mend[0] = False
+
+    monkeypatch.setattr(_brep, "mesh_face_job", counted)
+    monkeypatch.setattr(Discretization, "mend_counts", flagged)
+    m = _mesh(shape, 10.0)
+    assert not again, again
+    assert len(seen) > 2  # the mending tried something
+    monkeypatch.setattr(_brep, "_memo_key", lambda *a: object())  # never found: meshed again
+    seen.clear()
+    ref = _mesh(shape, 10.0)
+    assert again  # without the memo, faces are meshed again with the same boundary
+    assert np.array_equal(ref.points, m.points) and np.array_equal(ref.quads, m.quads)
