@@ -52,10 +52,56 @@ class ThinFeatureCap:
         # a distance query per point: sampled on a lattice no more often than the
         # splitting lines would sample it (see _linesize.SizeLattice.build)
         self.lattice_per_quad = 16
+        #: every level a point set (a face's model caps): the compiled pass can take them
+        self.points_only = bool(self.thin_sets) and all(
+            isinstance(g, _PointSet) for _, g, _ in self.thin_sets
+        )
+        self._pack = None
+
+    def _packed(self, h_top):
+        """The levels as ``_features_nb.capped_levels`` takes them, their cells as wide as
+        the reach of ``h_top`` (at least the size anywhere in the query): rebuilt only
+        when a query reaches farther than the cells were built for. A point farther
+        than a level's reach keeps its size, whatever point the cells give it, so the
+        cells' width changes no value."""
+        if self._pack is not None and self._pack[0] >= h_top:
+            return self._pack[1]
+        # a level whose cap is at least h_top caps no point: no cells (none are asked)
+        cells = [
+            thin._cells_for((h_top - cap) / self.rate) if cap < h_top else _NO_CELLS
+            for cap, thin, _ in self.thin_sets
+        ]
+        keys = [c[3] for c in cells]
+        offsets = np.cumsum([0] + [len(c[6]) for c in cells])[:-1]
+        packed = (
+            np.array([cap for cap, _, _ in self.thin_sets], dtype=np.float64),
+            np.array([b for _, _, b in self.thin_sets], dtype=np.float64).reshape(-1, 4),
+            float(self.rate),
+            np.array([c[0] for c in cells], dtype=np.float64),
+            np.array([c[1][0] for c in cells], dtype=np.int64),
+            np.array([c[1][1] for c in cells], dtype=np.int64),
+            np.array([c[2] for c in cells], dtype=np.int64),
+            np.cumsum([0] + [len(k) for k in keys]).astype(np.int64),
+            np.concatenate(keys).astype(np.int64),
+            np.concatenate([c[4] + o for c, o in zip(cells, offsets)]).astype(np.int64),
+            np.concatenate([c[5] for c in cells]).astype(np.int64),
+            np.ascontiguousarray(np.concatenate([c[6] for c in cells])),
+        )
+        self._pack = (h_top, packed)
+        return packed
+
+    def __getstate__(self):  # the packed cells are rebuilt where the field is used
+        state = dict(self.__dict__)
+        state["_pack"] = None
+        return state
 
     def __call__(self, xy):
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         h = np.array(self.base(xy), dtype=np.float64)
+        kernel = _levels_kernel() if len(xy) and self.points_only else None
+        if kernel is not None:  # every level in one compiled pass, the same values
+            kernel(np.ascontiguousarray(xy), h, *self._packed(float(h.max())))
+            return h
         for cap, thin, (x0, y0, x1, y1) in self.thin_sets:
             # a point farther from the set than (h - cap) / rate keeps its h, and
             # the distance to the set's box is a cheap lower bound of that distance
@@ -225,6 +271,29 @@ def _cells_kernel():
     return cells_nearest
 
 
+#: the cells of a level no query reaches (``ThinFeatureCap._packed``)
+_NO_CELLS = (
+    1.0,
+    np.zeros(2, dtype=np.int64),
+    1,
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros((0, 2)),
+)
+
+
+def _levels_kernel():
+    """``_features_nb.capped_levels`` if this process runs the numba kernels, else None."""
+    from . import _kernels
+
+    if _kernels._KERNELS is None:
+        return None
+    from ._features_nb import capped_levels
+
+    return capped_levels
+
+
 class _PointSet(shapely.STRtree):
     """Points as a thin set: an R-tree for distances, with ``bounds`` like a geometry."""
 
@@ -244,19 +313,7 @@ class _PointSet(shapely.STRtree):
         more). None when the cells hold too many points per query for this to
         beat the R-tree.
         """
-        cells = getattr(self, "_cells", None)
-        if cells is None or cells[0] < reach:
-            width = max(reach * _CULL_MARGIN, 1e-300)
-            ij = np.floor(self._xy / width).astype(np.int64)
-            lo = ij.min(0) - 1
-            ij -= lo
-            ny = int(ij[:, 1].max()) + 2
-            key = ij[:, 0] * ny + ij[:, 1]
-            order = np.argsort(key, kind="stable")
-            keys, first, count = np.unique(key[order], return_index=True, return_counts=True)
-            sxy = np.ascontiguousarray(self._xy[order])
-            self._cells = cells = (width, lo, ny, keys, first, count, sxy)
-        width, lo, ny, keys, first, count, sxy = cells
+        width, lo, ny, keys, first, count, sxy = self._cells_for(reach)
         kernel = _cells_kernel()
         if kernel is not None:
             return kernel(
@@ -292,6 +349,24 @@ class _PointSet(shapely.STRtree):
                     m = np.minimum.reduceat(d2, ends - cc)
                     best[qq] = np.minimum(best[qq], m)
         return np.sqrt(best)
+
+    def _cells_for(self, reach: float):
+        """The set's points binned in square cells a little wider than ``reach`` (kept,
+        and rebuilt when a wider reach is asked): ``(width, lo, ny, keys, first,
+        count, points sorted by cell)``."""
+        cells = getattr(self, "_cells", None)
+        if cells is None or cells[0] < reach:
+            width = max(reach * _CULL_MARGIN, 1e-300)
+            ij = np.floor(self._xy / width).astype(np.int64)
+            lo = ij.min(0) - 1
+            ij -= lo
+            ny = int(ij[:, 1].max()) + 2
+            key = ij[:, 0] * ny + ij[:, 1]
+            order = np.argsort(key, kind="stable")
+            keys, first, count = np.unique(key[order], return_index=True, return_counts=True)
+            sxy = np.ascontiguousarray(self._xy[order])
+            self._cells = cells = (width, lo, ny, keys, first, count, sxy)
+        return cells
 
     def __reduce__(self):  # STRtree does not pickle; worker processes rebuild it
         return (_PointSet, (self._xy,))

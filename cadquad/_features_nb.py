@@ -38,3 +38,51 @@ def cells_nearest(xy, width, lo0, lo1, ny, keys, first, count, sxy):
                         best = d2
         out[q] = math.sqrt(best)
     return out
+
+
+@nb.njit(cache=True)
+def capped_levels(xy, h, caps, boxes, rate, width, lo0, lo1, ny, kptr, keys, first, count, sxy):
+    """Reference: ``_features.ThinFeatureCap.__call__`` over point-set levels (``h`` in place).
+
+    Level ``l`` (smallest cap first) caps a point whose distance to the level's box is
+    within ``(h - cap) / rate`` at ``cap + rate * d``, ``d`` the distance to its
+    nearest point in the 3 x 3 cells about it (:func:`cells_nearest`; its cells are
+    ``keys[kptr[l]:kptr[l + 1]]`` with ``first`` into ``sxy``).
+    """
+    for lev in range(caps.shape[0]):
+        cap = caps[lev]
+        x0, y0, x1, y1 = boxes[lev, 0], boxes[lev, 1], boxes[lev, 2], boxes[lev, 3]
+        w = width[lev]
+        a, b = kptr[lev], kptr[lev + 1]
+        lev_keys = keys[a:b]
+        nk = b - a
+        for q in range(xy.shape[0]):
+            x, y = xy[q, 0], xy[q, 1]
+            dx = max(max(x0 - x, x - x1), 0.0)
+            dy = max(max(y0 - y, y - y1), 0.0)
+            if not rate * math.hypot(dx, dy) < h[q] - cap:
+                continue
+            ci = np.int64(math.floor(x / w)) - lo0[lev]
+            cj = np.int64(math.floor(y / w)) - lo1[lev]
+            best = np.inf
+            for di in range(-1, 2):
+                i = ci + di
+                if i < 0:
+                    continue
+                for dj in range(-1, 2):
+                    j = cj + dj
+                    if j < 0 or j >= ny[lev]:
+                        continue
+                    k = i * ny[lev] + j
+                    pos = np.searchsorted(lev_keys, k)
+                    if pos >= nk or lev_keys[pos] != k:
+                        continue
+                    for p in range(first[a + pos], first[a + pos] + count[a + pos]):
+                        ex = x - sxy[p, 0]
+                        ey = y - sxy[p, 1]
+                        d2 = ex * ex + ey * ey
+                        if d2 < best:
+                            best = d2
+            v = cap + rate * math.sqrt(best)
+            if v < h[q]:
+                h[q] = v

@@ -7,7 +7,8 @@ pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
 calls directly), the size fields' kernels, the worst pass's pattern search,
-the regularity anneal and the size caps' point-set cells. While it runs, a
+the regularity anneal and the size caps' point-set cells (one level, and a face's
+levels at once). While it runs, a
 lock file in the temporary directory holds its pid, so a second run of
 cadquad waits for it instead of compiling again. It runs at a lower priority
 (``nice``), so the run that started it keeps the CPU it needs.
@@ -58,10 +59,14 @@ def warm_up() -> None:
 
     fixed = np.arange(9) < 8
     count_anneal(P, np.argsort(order)[quads], fixed, fixed, 50, 0, kernels=get_kernels())
-    # the size caps' point-set cells (``_features_nb.cells_nearest``), kernels loaded
-    from ._features import _PointSet
+    # the size caps' point-set cells (``_features_nb.cells_nearest``), kernels loaded,
+    # and a face's model caps, all levels at once (``_features_nb.capped_levels``)
+    from ._features import ThinFeatureCap, _PointSet, point_caps
 
     _PointSet(ring).distance_within(q, 0.3)
+    ThinFeatureCap(
+        lambda x: np.full(len(x), 0.5), point_caps(ring, 0.05 + 0.1 * ring[:, 0] ** 2, 0.5)
+    )(q)
 
 
 #: niceness of the warm-up: it yields the CPU to the run that started it

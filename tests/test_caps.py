@@ -108,3 +108,39 @@ def test_model_caps_bins_and_bound_keep_every_value():
     field._capped(ref, q, slice(None), P - centre, C, ((P - centre) ** 2).sum(1), centre)
     assert (fast < h).mean() > 0.2 and (fast == h).any()
     assert np.array_equal(fast, ref)
+
+
+class _Sloped:
+    """A base size falling along x (picklable)."""
+
+    def __init__(self, h):
+        self.h = h
+
+    def __call__(self, x):
+        return self.h - 0.01 * x[:, 0]
+
+
+def test_levels_in_one_compiled_pass_keep_every_value(monkeypatch):
+    # a face's model caps (every level a point set) are evaluated by one call of
+    # _features_nb.capped_levels; the level-by-level loop is its reference, to the bit,
+    # whatever the cells' width (a wider query rebuilds them, a narrower one reuses them)
+    if get_kernels() is None:
+        pytest.skip("numba is not installed")
+    pts, caps = _cloud(6)
+    rng = np.random.default_rng(7)
+    q = _queries(120)
+    for h in (3.0, 0.9, 0.2):  # at 0.2 most levels cap nothing (their cap is above h)
+        field = ThinFeatureCap(_Sloped(h), point_caps(pts, caps, 3.0))
+        assert field.points_only
+        for n in (len(q), 1, 17, 500):
+            qq = q if n == len(q) else q[rng.integers(0, len(q), n)]
+            fast = field(qq)
+            assert field._pack is not None
+            with monkeypatch.context() as m:
+                m.setattr(features, "_levels_kernel", lambda: None)
+                slow = field(qq)
+            assert np.array_equal(fast, slow)
+        capped = field(q) < h - 0.01 * q[:, 0]
+        assert capped.any() and not capped.all()
+    back = pickle.loads(pickle.dumps(field))
+    assert back._pack is None and np.array_equal(back(q), field(q))
