@@ -107,6 +107,7 @@ def thin_feature_cap(poly, size, h_max: float, rate: float = _RATE):
     thin_sets = []
     area = poly.area
     tips = _sharp_tips(poly, size)
+    touch = _touch_points(poly, size)
     for k in range(_LEVELS):
         t = h_max * 2.0 ** (-k / 2.0)
         with np.errstate(all="ignore"):  # GEOS on slivers that vanish under the buffer
@@ -116,6 +117,7 @@ def thin_feature_cap(poly, size, h_max: float, rate: float = _RATE):
         if thin.is_empty or thin.area <= 1e-9 * area:
             break  # every point is at least t wide: smaller t change nothing
         near = [shapely.Point(v).buffer(r * t, quad_segs=4) for v, r, hv in tips if t < hv / 4]
+        near += [shapely.Point(v).buffer(hv, quad_segs=4) for v, hv in touch if t < hv / 4]
         if near:
             thin = thin.difference(shapely.union_all(near))
             if thin.is_empty:
@@ -124,7 +126,7 @@ def thin_feature_cap(poly, size, h_max: float, rate: float = _RATE):
         thin = shapely.simplify(thin, 0.05 * t)
         shapely.prepare(thin)
         thin_sets.append((t / np.sqrt(2.0), thin))
-    thin_sets += _gap_sets(poly, size, h_max)
+    thin_sets += _gap_sets(poly, size, h_max, touch)
     if not thin_sets:
         return size
     return ThinFeatureCap(size, thin_sets, rate)
@@ -167,12 +169,38 @@ def _sharp_tips(poly, size) -> list:
     return out
 
 
+def _touch_points(poly, size) -> list:
+    """(point, h) where two rings touch (a vertex of both, ``_geometry._touching_rings``).
+
+    Near a hole tangent to another ring the gap closes like ``d^2 / 2R``: a
+    cusp, thin at every scale, as a sharp tip is. Within ``h`` of the touch
+    point, widths and gaps below ``h / 4`` are not counted (``_sharp_tips``):
+    the splitter puts a kite quad in each cusp (``_split._Splitter._pinch``)
+    where a cap graded by the width would refine towards zero.
+    """
+    rings = [np.asarray(r.coords)[:-1, :2] for r in [poly.exterior, *poly.interiors]]
+    if len(rings) < 2:
+        return []
+    X = np.concatenate(rings)
+    owner = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    _, inv = np.unique(X, axis=0, return_inverse=True)
+    inv = inv.ravel()
+    rings_at = np.bincount(inv, minlength=inv.max() + 1)
+    firsts = np.unique(inv, return_index=True)[1]
+    shared = [i for i in firsts if rings_at[inv[i]] > 1 and len(set(owner[inv == inv[i]])) > 1]
+    if not shared:
+        return []
+    P = X[shared]
+    return list(zip(P, np.asarray(size(P), dtype=np.float64).tolist()))
+
+
 #: finest gap level: gaps below h_max * 2**(-_GAP_LEVELS / 2) use that level
 _GAP_LEVELS = 60
 
 
-def _gap_sets(poly, size, h_max: float) -> list:
-    """(cap, MultiPoint) levels for vertices closer to another ring than the size."""
+def _gap_sets(poly, size, h_max: float, touch=()) -> list:
+    """(cap, MultiPoint) levels for vertices closer to another ring than the size
+    (none within ``h`` of a ``touch`` point: see :func:`_touch_points`)."""
     rings = [poly.exterior, *poly.interiors]
     if len(rings) < 2:
         return []
@@ -181,7 +209,10 @@ def _gap_sets(poly, size, h_max: float) -> list:
         V = np.asarray(ri.coords)[:-1, :2]
         others = shapely.MultiLineString([r for j, r in enumerate(rings) if j != i])
         d = shapely.distance(shapely.points(V), others)
-        near = d < size(V)
+        hv = size(V)
+        near = d < hv
+        for p, hp in touch:
+            near &= (np.hypot(*(V - p).T) > hp) | (d >= hp / 4)
         pts.append(V[near])
         gaps.append(d[near])
     return point_caps(np.concatenate(pts), np.concatenate(gaps), h_max)

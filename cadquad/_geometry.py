@@ -140,25 +140,96 @@ def _check_ring(X: np.ndarray, idx: np.ndarray, part: int, k: int) -> None:
         raise GeometryError(f"polygon {part}, {_ring_name(k)} has zero area")
 
 
-def _check_rings_apart(poly: Polygon, part: int) -> None:
-    """Rings of a valid polygon may still touch at points; a quad mesh cannot.
+def _touching_rings(poly: Polygon, part: int) -> Polygon:
+    """``poly`` with each point where two rings touch a vertex of both.
 
     OGC validity allows a hole to touch the exterior ring or another hole at
-    a single point. The domain is then not a manifold there: the mesher would
-    need two boundary nodes at one place. Reject it and say where.
+    single points (rings that cross or overlap make the polygon invalid and are
+    rejected before). The mesher joins two such rings at a node they share
+    (``_split._Splitter._join_touching``), so a vertex of one ring within
+    ``_TOUCH`` (of the extent) of another ring is made a vertex of that ring
+    too, at the same point: snapped to its vertex there, or inserted into its
+    side. The discretization keeps such points as corners (:func:`_shared_vertices`).
+    Rings that touch along a line are rejected.
     """
-    rings = [poly.exterior, *poly.interiors]
+    rings = [np.asarray(r.coords)[:-1, :2] for r in [poly.exterior, *poly.interiors]]
     if len(rings) < 2:
-        return
-    tree = shapely.STRtree(rings)
-    a, b = tree.query(rings, predicate="intersects")
+        return poly
+    x0, y0, x1, y1 = poly.bounds
+    tol = _TOUCH * float(np.hypot(x1 - x0, y1 - y0))
+    lines = [shapely.LinearRing(X) for X in rings]
+    tree = shapely.STRtree(lines)
+    a, b = tree.query(lines, predicate="dwithin", distance=tol)
     keep = a < b
+    if not keep.any():
+        return poly
     for i, j in zip(a[keep].tolist(), b[keep].tolist()):
-        p = shapely.get_coordinates(shapely.intersection(rings[i], rings[j]))[0]
+        rings[j] = _snapped(rings[j], rings[i], tol)
+        rings[i] = _snapped(rings[i], rings[j], tol)
+    out = _polygon_from_rings(rings, part)
+    _check_two_at_a_point(rings, part)
+    lines = [out.exterior, *out.interiors]
+    for i, j in zip(a[keep].tolist(), b[keep].tolist()):
+        inter = shapely.intersection(lines[i], lines[j])
+        if not out.is_valid or shapely.get_type_id(inter) not in (0, 4, 7):  # points only
+            p = shapely.get_coordinates(inter)[0] if not inter.is_empty else rings[j][0]
+            raise GeometryError(
+                f"polygon {part}: {_ring_name(j)} touches {_ring_name(i)} along a line at "
+                f"{_fmt_point(p)}; rings may touch at single points only"
+            )
+    return out
+
+
+def _check_two_at_a_point(rings: list[np.ndarray], part: int) -> None:
+    """Two rings may touch at a point, not three: the splitter joins one pair there."""
+    P = np.concatenate(rings)
+    owner = np.repeat(np.arange(len(rings)), [len(X) for X in rings])
+    pts, inv = np.unique(P, axis=0, return_inverse=True)
+    pairs = np.unique(np.c_[inv.ravel(), owner], axis=0)  # (point, ring) once each
+    count = np.bincount(pairs[:, 0], minlength=len(pts))
+    if count.max() > 2:
+        k = int(np.argmax(count))
+        names = ", ".join(_ring_name(r) for r in pairs[pairs[:, 0] == k, 1].tolist())
         raise GeometryError(
-            f"polygon {part}: {_ring_name(j)} touches {_ring_name(i)} at {_fmt_point(p)}; "
-            "rings must be disjoint (leave a gap, or join them into one ring)"
+            f"polygon {part}: {count[k]} rings ({names}) touch at {_fmt_point(pts[k])}; "
+            "at most two rings may meet at a point"
         )
+
+
+#: a vertex this close to another ring (relative to the extent) touches it (``_split._SHARED``)
+_TOUCH = 1e-9
+
+
+def _snapped(X: np.ndarray, Y: np.ndarray, tol: float) -> np.ndarray:
+    """Ring ``X`` (open, (K, 2)) with the vertices of ring ``Y`` that touch it made its own:
+    a vertex of ``X`` within ``tol`` of one of ``Y`` takes its coordinates, and one within
+    ``tol`` of a side of ``X`` only is inserted into that side."""
+    X = X.copy()
+    for p in Y:
+        d = np.hypot(*(X - p).T)
+        k = int(np.argmin(d))
+        if d[k] <= tol:
+            X[k] = p
+            continue
+        sides = shapely.linestrings(np.stack([X, np.roll(X, -1, axis=0)], axis=1))
+        ds = shapely.distance(sides, shapely.Point(p))
+        k = int(np.argmin(ds))
+        if ds[k] <= tol:
+            X = np.insert(X, k + 1, p, axis=0)
+    return X
+
+
+def _shared_vertices(rings: list[np.ndarray]) -> list[np.ndarray]:
+    """Per ring, the indices of its vertices that another ring holds too (touch points)."""
+    seen: dict[tuple, set] = {}
+    for k, X in enumerate(rings):
+        for p in map(tuple, X.tolist()):
+            seen.setdefault(p, set()).add(k)
+    shared = {p for p, ks in seen.items() if len(ks) > 1}
+    return [
+        np.array([i for i, p in enumerate(map(tuple, X.tolist())) if p in shared], dtype=int)
+        for X in rings
+    ]
 
 
 def _validate(poly: Polygon, part: int) -> Polygon:
@@ -179,10 +250,21 @@ def _validate(poly: Polygon, part: int) -> Polygon:
                     f"polygon {part}, hole {k} is not inside the exterior ring ({reason})"
                 )
             for m, Y in enumerate(cleaned[k + 1 :], start=k + 1):
-                if h.intersects(shapely.Polygon(Y)):
+                inter = h.intersection(shapely.Polygon(Y))
+                if inter.area > 0:
                     raise GeometryError(f"polygon {part}: holes {k} and {m} overlap ({reason})")
+                if inter.length > 0:
+                    raise GeometryError(
+                        f"polygon {part}: holes {k} and {m} touch along a line ({reason}); "
+                        "rings may touch at single points only"
+                    )
+        if reason.startswith("Interior is disconnected"):
+            raise GeometryError(
+                f"polygon {part}: its holes cut the interior apart, touching one another and "
+                f"the exterior ring in a closed chain ({reason})"
+            )
         raise GeometryError(f"polygon {part} is invalid: {reason}")
-    _check_rings_apart(poly, part)
+    poly = _touching_rings(poly, part)
     return shapely.geometry.polygon.orient(poly, sign=1.0)
 
 
@@ -264,8 +346,9 @@ class DiscretizedDomain:
     curves: list | None = None  # the Curve of each entry of curve_nodes
 
 
-def _curves_of_ring(X: np.ndarray, ring: int, feature_angle: float) -> list[Curve]:
-    corners = corner_indices(X, feature_angle)
+def _curves_of_ring(X: np.ndarray, ring: int, feature_angle: float, forced=()) -> list[Curve]:
+    """The curves of ring ``X`` between its corners, and the ``forced`` vertices as corners."""
+    corners = np.union1d(corner_indices(X, feature_angle), np.asarray(forced, dtype=int))
     if len(corners) == 0:
         return [Curve(ring, np.vstack([X, X[:1]]))]
     curves = []
@@ -285,9 +368,10 @@ def discretize_domain(
     rings = [np.asarray(poly.exterior.coords)[:-1]] + [
         np.asarray(r.coords)[:-1] for r in poly.interiors
     ]
+    shared = _shared_vertices(rings)  # where rings touch: a node of both
     curves = []
     for k, X in enumerate(rings):
-        curves.extend(_curves_of_ring(X, k, feature_angle))
+        curves.extend(_curves_of_ring(X, k, feature_angle, shared[k]))
     for c in curves:
         s, _, h = sample_polyline(c.points, size)
         c.samples = (s, h)
@@ -295,7 +379,7 @@ def discretize_domain(
     nstar = np.array([c.nstar for c in curves])
     closed = np.array(
         [
-            len(_curves_of_ring(rings[c.ring], c.ring, feature_angle)) == 1
+            len(_curves_of_ring(rings[c.ring], c.ring, feature_angle, shared[c.ring])) == 1
             and np.array_equal(c.points[0], c.points[-1])
             for c in curves
         ]

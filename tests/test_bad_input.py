@@ -247,29 +247,37 @@ REJECTED = [
         GeometryError,
         ["holes 1 and 2"],
     ),
+    # touching at single points is meshed (tests/test_tangent_holes.py); these are not
     (
-        "hole_touches_shell_at_vertex",
-        Polygon(SQUARE, [[(0, 1), (1, 1), (1, 2)]]),
+        "three_rings_at_a_point",
+        Polygon(SQUARE, [[(0, 1), (1, 1), (1, 2)], [(0, 1), (0.5, 0.2), (1, 0.5)]]),
         0.1,
         {},
         GeometryError,
-        ["hole 1 touches exterior ring at (0, 1)"],
+        ["3 rings (exterior ring, hole 1, hole 2) touch at (0, 1)", "at most two"],
     ),
     (
-        "hole_touches_shell_edge",
-        Polygon(SQUARE, [[(1, 0), (2, 1), (1, 1)]]),
+        "holes_touch_along_a_line",
+        Polygon(SQUARE, [box(0.5, 0.5, 1, 1).exterior.coords, box(1, 0.5, 2, 1).exterior.coords]),
         0.1,
         {},
         GeometryError,
-        ["hole 1 touches exterior ring at (1, 0)"],
+        ["holes 1 and 2 touch along a line", "single points only"],
     ),
     (
-        "holes_touch",
-        Polygon(SQUARE, [[(0.5, 0.5), (1, 0.5), (1, 1)], [(1, 1), (2, 1), (2, 2)]]),
+        "holes_cut_the_interior_apart",
+        Polygon(
+            SQUARE,
+            [
+                [(0, 1), (1, 1), (1, 2)],
+                [(1, 1), (1.5, 0.2), (2, 0.5)],
+                [(2, 0.5), (2.5, 1), (3, 0.5)],
+            ],
+        ),
         0.1,
         {},
         GeometryError,
-        ["hole 2 touches hole 1 at (1, 1)"],
+        ["holes cut the interior apart"],
     ),
     # -- MultiPolygon parts are meshed independently: they must be disjoint
     (
@@ -445,12 +453,13 @@ def test_rejection_stays_fast_on_a_large_self_intersecting_ring():
     assert "vertex 99997" in str(info.value) or "vertex 99996" in str(info.value)
 
 
-def test_rejection_stays_fast_with_many_holes_two_touching():
+def test_rejection_stays_fast_with_many_holes_three_touching():
     holes = [box(x + 0.1, 0.1, x + 0.9, 0.9).exterior.coords for x in range(200)]
     holes.append([(199.9, 0.9), (200.5, 0.95), (200.5, 0.5)])  # touches hole 200 at a corner
+    holes.append([(199.9, 0.9), (200.0, 0.2), (200.3, 0.3)])  # ... and so does this one
     poly = Polygon(box(0, 0, 202, 1).exterior.coords, holes)
     start = time.perf_counter()
-    with pytest.raises(GeometryError, match=r"hole 201 touches hole 200 at \(199\.9, 0\.9\)"):
+    with pytest.raises(GeometryError, match=r"3 rings \(hole 200, hole 201, hole 202\) touch"):
         cadquad.mesh(poly, 0.1)
     assert time.perf_counter() - start < FAST
 

@@ -79,3 +79,70 @@ def test_holes_tangent_to_the_outer_loop_and_to_each_other():
     left = np.roll(left, -10, axis=0)  # its nodes in another order: (4, 3) first
     right = _circle((6.0, 3.0), 2.0, 20, np.pi)
     _check([outer, right, left])
+
+
+# -- shapely input: rings touching at single points are meshed, not rejected ----------
+SQUARE = [(0, 0), (3, 0), (3, 3), (0, 3)]
+
+
+def _ccw_circle(c, r, n, start):
+    t = start + 2 * np.pi * np.arange(n) / n
+    return np.c_[c[0] + r * np.cos(t), c[1] + r * np.sin(t)]
+
+
+TOUCHING = {
+    # name: (polygon, the touch point, exact area: straight sides only)
+    "hole_vertex_on_a_shell_vertex": (
+        shapely.Polygon(SQUARE + [(0, 1)], [[(0, 1), (1, 1), (1, 2)]]),
+        (0, 1),
+        True,
+    ),
+    "hole_vertex_inside_a_shell_side": (
+        shapely.Polygon(SQUARE, [[(1, 0), (2, 1), (1, 1)]]),
+        (1, 0),
+        True,
+    ),
+    "holes_touch_at_a_corner": (
+        shapely.Polygon(SQUARE, [[(0.5, 0.5), (1, 0.5), (1, 1)], [(1, 1), (2, 1), (2, 2)]]),
+        (1, 1),
+        True,
+    ),
+    "circle_tangent_to_a_side": (
+        shapely.Polygon(
+            shapely.box(0, 0, 10, 6).exterior.coords, [_ccw_circle((2, 3), 2, 64, np.pi)]
+        ),
+        (0, 3),
+        False,
+    ),
+    # the second circle's first point is (6, 3 + 2.4e-16): within 1e-9 of the extent, a touch
+    "circles_tangent_to_each_other": (
+        shapely.Polygon(
+            shapely.box(0, 0, 12, 6).exterior.coords,
+            [_ccw_circle((4, 3), 2, 90, 0.0), _ccw_circle((8, 3), 2, 90, np.pi)],
+        ),
+        (6, 3),
+        False,
+    ),
+}
+
+
+@pytest.mark.parametrize("size", [0.15, 0.5])
+@pytest.mark.parametrize("name", sorted(TOUCHING))
+def test_shapely_rings_touching_at_a_point_are_meshed(name, size):
+    # before: _geometry._check_rings_apart rejected every touch ("rings must be disjoint");
+    # the thin-feature cap then graded the size towards zero into the cusps
+    import cadquad
+
+    poly, at, exact = TOUCHING[name]
+    assert poly.is_valid
+    m = cadquad.mesh(poly, size=size)
+    assert cadquad.quality(m).sj_min > 0  # all quads, none inverted
+    assert m.n_quads < 4 * poly.area / size**2  # no cascade of tiny quads at the cusp
+    P, Q = m.points[:, :2], m.quads
+    assert np.hypot(*(P - at).T).min() < 1e-12  # the touch point is a node
+    area = np.array([signed_area(P[k]) for k in Q])
+    assert (area > 0).all()
+    assert area.sum() == pytest.approx(poly.area, rel=1e-12 if exact else 2e-2)
+    if exact:
+        cover = shapely.union_all([shapely.Polygon(P[k]) for k in Q])
+        assert cover.symmetric_difference(poly).area == pytest.approx(0.0, abs=1e-9)
