@@ -16,7 +16,7 @@ from functools import partial
 import numpy as np
 
 from ._errors import GeometryError, MeshingError
-from ._geom2d import corner_jacobians, kite_node, signed_area
+from ._geom2d import KITE_MIN_SINE, blended_valid, corner_jacobians, kite_node, signed_area
 from ._kernels import get_kernels
 from ._lookahead import STEEP, _steep, count_anneal, steep_boundary
 from ._makeup import make_up
@@ -395,6 +395,63 @@ def _irregular(variant, nb) -> int:
     return _valence_counts(P, quads, nb)[1]
 
 
+#: the horn modes of a face that failed every variant (``_horn_fallback``): with the
+#: make-up, then without it and the walked nodes held, then without it and free
+_HORNS = ((True, False), (False, True), (False, False))
+
+
+def _horned(loops) -> bool:
+    """Whether a face has a horn: a corner under ``HORN_CORNER`` or two loops that touch.
+
+    Only such faces get the horn mode (:func:`_horn_fallback`); any other face
+    that fails is left to the caller's refinement, which meshes it better.
+    """
+    for X in loops:
+        nxt, prv = np.roll(X, -1, axis=0) - X, np.roll(X, 1, axis=0) - X
+        ang = np.arctan2(nxt[:, 0] * prv[:, 1] - nxt[:, 1] * prv[:, 0], (nxt * prv).sum(1))
+        if (np.where(ang < 0, ang + 2 * np.pi, ang) < HORN_CORNER).any():
+            return True
+    if len(loops) < 2:
+        return False
+    pts = np.concatenate(loops)  # a shared point, as _split._Splitter._join_touching finds it
+    tol = 1e-9 * max(float(np.hypot(*np.ptp(pts, axis=0))), np.finfo(float).tiny)
+    return len(np.unique(np.floor((pts - pts.min(0)) / tol), axis=0)) < len(pts)
+
+
+#: a corner under this (a tangency: a 0° CAD corner, a chord's angle off it) is a horn
+HORN_CORNER = float(np.deg2rad(2.0))
+
+
+def _horn_fallback(loops, nb, size, opt, compiled, lattices, made):
+    """A face that failed every variant, meshed again in horn mode (beyond the paper).
+
+    A thin horn (a corner of a degree or less, or a sliver narrower than the
+    size: ``occt_bug32596_abc_0_13``'s 0° spikes, ``occt_bug27453_165-174_piattello``'s
+    faces 3 and 121) has grazing splitting lines that no smoothing untangles, and a
+    kite with unequal legs there is flat. In horn mode a kite is made only with a
+    corner's sine above ``KITE_MIN_SINE`` at ``b`` and ``t``, the splitter walks a
+    row of quads into the sharp corners left (``_split._Splitter._walk_tips``),
+    and a repair that fails falls back to the split's nodes where the smoothing
+    inverted quads (``_geom2d.blended_valid``). Tried with the make-up, then
+    without it (its merges can pull the row off the horn's sides), the walked
+    nodes held and then free. Only on failure, and only for a face with a horn
+    (:func:`_horned`), so a face that meshes is the same. ``(worst, P, quads, h,
+    split)`` or None.
+    """
+    if not _horned(loops):
+        return None
+    for makeup, hold in _HORNS:
+        try:
+            P, quads, h = _pipeline(
+                loops, nb, size, replace(opt, makeup=makeup), compiled, lattices, made,
+                horn=2 if hold else 1,
+            )  # fmt: skip
+        except MeshingError:
+            continue
+        return float(corner_jacobians(P, quads).min()), P, quads, h, opt.split
+    return None
+
+
 def _variants(loops, nb, size, opt, compiled, single=False):
     """``(worst SJ, points, quads, sizes, split options)`` of the best variant (worst pass done).
 
@@ -430,6 +487,8 @@ def _variants(loops, nb, size, opt, compiled, single=False):
         if best is None or worst > best[0] + _REAL_GAIN:
             best = (worst, P, quads, h, split)
     if best is None:
+        best = _horn_fallback(loops, nb, size, opt, compiled, lattices, made)
+    if best is None:
         raise first_error
     worst, P, quads, h, split = best
     if opt.smooth and opt.worst_pass and worst < bound:
@@ -440,7 +499,7 @@ def _variants(loops, nb, size, opt, compiled, single=False):
     return worst, P, quads, h, split
 
 
-def _sharp_tips(loops, tip_angle):
+def _sharp_tips(loops, tip_angle, min_sine=0.0):
     """Kite quads for boundary corners sharper than ``tip_angle`` (beyond the paper).
 
     A corner of a few degrees leaves the splitter no acceptable line, and the
@@ -450,6 +509,9 @@ def _sharp_tips(loops, tip_angle):
     the bisector at ``L / cos(θ/2)``, ``L`` the mean leg). The loop to split
     has ``m`` in place of ``tip``, so the node count and its parity are kept;
     ``m`` is freed afterwards.
+
+    ``min_sine``: no kite with a corner at ``b`` or ``t`` of a smaller sine
+    (:func:`_geom2d.kite_node`; horn mode, :func:`_horn_fallback`).
 
     Returns the loops to split and a list of ``(global tip index, b, t, m xy)``.
     """
@@ -467,7 +529,7 @@ def _sharp_tips(loops, tip_angle):
                 kb, kt = (k - 1) % K, (k + 1) % K
                 if used[[kb, k, kt]].any():
                     continue
-                m = kite_node(X[k], nxt[k], prv[k], ang[k])
+                m = kite_node(X[k], nxt[k], prv[k], ang[k], min_sine=min_sine)
                 if m is None:
                     continue  # legs too unequal for a decent kite
                 tips.append((offset + k, offset + kb, offset + kt, m))
@@ -478,19 +540,29 @@ def _sharp_tips(loops, tip_angle):
     return out, tips
 
 
-def _pipeline(loops, nb, size, opt, compiled, lattices=None, made=None):
+def _pipeline(loops, nb, size, opt, compiled, lattices=None, made=None, horn=0):
     """Split, make up, smooth and repair one face (see the module docstring).
+
+    ``horn``: 0, or the horn mode of :func:`_horn_fallback` (1; 2 with the
+    walked nodes held fixed).
 
     ``made``: a dict for the variants of one face (``_variants``): a variant whose
     split is another's, to the bit, with the same guard, gets that variant's mesh
     (or error) without the make-up and smoothing again (they depend on nothing else).
     """
-    split_input, tips = _sharp_tips(loops, opt.tip_angle) if opt.tip_angle > 0 else (loops, [])
-    P, quads, h = split_loops(split_input, size, opt.split, compiled=compiled, lattices=lattices)
+    strict = KITE_MIN_SINE if horn else 0.0
+    split_input, tips = (
+        _sharp_tips(loops, opt.tip_angle, strict) if opt.tip_angle > 0 else (loops, [])
+    )
+    walked = [] if horn else None  # horn mode: the nodes walked into sharp corners
+    P, quads, h = split_loops(
+        split_input, size, opt.split, compiled=compiled, lattices=lattices, walked=walked
+    )
+    tips = (tips, (walked if horn == 2 else []), bool(horn))
     if made is None:
         return _after_split(loops, nb, size, opt, compiled, P, quads, h, tips)
     key = (P.shape, P.tobytes(), quads.shape, quads.tobytes(), h.tobytes())
-    key += (opt.split.flat_angle_guard,)
+    key += (opt.split.flat_angle_guard, opt.makeup, horn)
     if key not in made:
         try:
             made[key] = _after_split(loops, nb, size, opt, compiled, P, quads, h, tips)
@@ -502,9 +574,14 @@ def _pipeline(loops, nb, size, opt, compiled, lattices=None, made=None):
 
 
 def _after_split(loops, nb, size, opt, compiled, P, quads, h, tips):
-    """:func:`_pipeline` after the split: the tips back, make-up, smoothing and repair."""
+    """:func:`_pipeline` after the split: the tips back, make-up, smoothing and repair.
+
+    ``tips``: the kites of :func:`_sharp_tips`, the walked nodes to hold fixed and
+    whether in horn mode (:func:`_horn_fallback`)."""
+    tips, held, horn = tips
     fixed = np.zeros(len(P), dtype=bool)
     fixed[:nb] = True
+    fixed[held] = True
     if tips:
         # the tips come back: the split's node at the tip is the free node m
         P = P.copy()
@@ -530,11 +607,14 @@ def _after_split(loops, nb, size, opt, compiled, P, quads, h, tips):
             compiled=compiled,
             trade=opt.boundary_trade,
         )
-    return _smoothed(P, quads, h, fixed, size, opt, compiled)
+    return _smoothed(P, quads, h, fixed, size, opt, compiled, horn)
 
 
-def _smoothed(P, quads, h, fixed, size, opt, compiled):
-    """Smooth and repair a made-up mesh (the end of :func:`_pipeline`); ``P, quads, h``."""
+def _smoothed(P, quads, h, fixed, size, opt, compiled, horn=False):
+    """Smooth and repair a made-up mesh (the end of :func:`_pipeline`); ``P, quads, h``.
+
+    ``horn``: where the repair fails, the nodes of the quads the first smoothing
+    inverted go back towards the split's (:func:`_geom2d.blended_valid`)."""
     smooth = partial(
         smooth_points,
         size=size,
@@ -542,8 +622,10 @@ def _smoothed(P, quads, h, fixed, size, opt, compiled):
         size_weight=opt.size_weight,
         compiled=compiled,
     )
+    first = (P, quads, h, fixed)
     if opt.smooth:
         P = smooth(P, quads, fixed, h)
+        first += (P,)
     # what smoothing could not make valid is pillowed and smoothed again; a round
     # that left more than _HOPELESS invalid quads, and no fewer than it found,
     # ends it: pillowing then only spreads the tangle, four times the nodes a
@@ -561,6 +643,10 @@ def _smoothed(P, quads, h, fixed, size, opt, compiled):
         before = len(bad)
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
         P = smooth(P, quads, fixed, h)
+    if horn and opt.smooth and (corner_jacobians(P, quads) <= opt.min_jacobian).any():
+        back = blended_valid(first[0], first[4], first[1], first[3], opt.min_jacobian)
+        if back is not None:
+            P, quads, h = back, first[1], first[2]
     if size.constant is None:
         h = size(P)
     sj = corner_jacobians(P, quads)

@@ -30,7 +30,7 @@ import numpy as np
 
 from ._boundary import place_by_size
 from ._errors import MeshingError
-from ._geom2d import kite_node, signed_area
+from ._geom2d import KITE_MIN_SINE, kite_node, point_in_loop, signed_area
 from ._linesize import SizeLattice, line_nodes
 from ._objective import (
     CLOSURE_WEIGHTS_1,
@@ -61,6 +61,27 @@ _PINCH_TIP = float(np.deg2rad(30.0))
 #: ... and its two legs within this factor (as ``_face``'s tips): unequal legs
 #: leave a sliver at the shorter leg's end
 _PINCH_LEGS = 3.0
+#: a loop corner sharper than this with no kite gets quads walked into it (``_walk_tips``)
+_WALK_TIP = float(np.deg2rad(12.0))
+#: ... each with no corner at b, t or m (nor left to the loop there) of a smaller sine
+_WALK_MIN_SINE = 1e-3
+#: ... tried at these convex combinations of b, t and their neighbours (1/12 steps)
+_TIP_WEIGHTS = (
+    np.array(
+        [
+            (i, j, k, 12 - i - j - k)
+            for i in range(13)
+            for j in range(13 - i)
+            for k in range(13 - i - j)
+        ],
+        dtype=np.float64,
+    )[1:-1]
+    / 12.0
+)
+#: ... and at these ``tip + a (b - tip) + c (t - tip)``, beyond ``b t`` (1/16 steps)
+_TIP_CONE = np.array(
+    [(a, c) for a in np.arange(25) / 16 for c in np.arange(25) / 16 if 1 < a + c <= 2.5]
+)
 #: boundary nodes of two loops this close (relative to the face's extent) are one point
 _SHARED = 1e-9
 #: score every hole against the whole merged loop every round (the definition the
@@ -324,6 +345,8 @@ class _Splitter:
         self.nodes = nodes
         self.size = size
         self.lattice = lattice
+        self.walk = False  # horn mode (split_loops' ``walked``): _walk_tips and strict kites
+        self.walked: list[int] = []  # nodes added by _walk_tips
         self._lchar = None  # eq. (4)'s length scale while holes are joined
         self._hole_frames: dict = {}  # per unjoined hole (by its first node): _hole_frame
         self.opt = options
@@ -382,6 +405,8 @@ class _Splitter:
         holes instead of cubic (a plate with 100 holes: 78 s before).
         """
         merged, holes = self._join_touching(loops)
+        merged = self._walk_tips(merged)
+        holes = [self._walk_tips(h) for h in holes]
         if not holes:
             return merged
         # eq. (4)'s length scale: the outer loop's box, which holds every other node
@@ -534,7 +559,103 @@ class _Splitter:
         ang = float(_ccw_angle(nxt[0], nxt[1], prv[0], prv[1]))
         if not 0 < ang < _PINCH_TIP:
             return None
-        return kite_node(xy[tip], nxt, prv, ang, _PINCH_LEGS)
+        return kite_node(xy[tip], nxt, prv, ang, _PINCH_LEGS, KITE_MIN_SINE if self.walk else 0.0)
+
+    def _walk_tips(self, lp):
+        """Quads walked into the sharp corners of a loop, one corner at a time (beyond the paper).
+
+        A corner sharper than ``_WALK_TIP`` that has no kite (``_face._sharp_tips``,
+        :meth:`_pinch`: legs more than 3x apart, or a spike into a 0° corner whose
+        kite would be flat) is a thin horn, narrower than the size along its first
+        segments, and the splitter's lines there cross it at grazing angles that
+        no smoothing untangles. So the corner ``tip`` between ``b`` and ``t`` gets
+        the quad ``[b, tip, t, m]`` with a new fixed node ``m`` walked in its place
+        (:meth:`_tip_node`), as a kite does; where ``b`` or ``t`` is then a sharp
+        corner in turn, it gets the next quad, so a horn is filled from its tip by
+        a row of quads. The node count, and its parity, are kept.
+        """
+        lp = np.asarray(lp).copy()
+        N = len(lp)
+        if N < 6 or not self.walk:
+            return lp
+        nodes = self.nodes
+        tried = set()
+        for _ in range(2 * N):
+            _, _, th = _loop_frame(nodes.xy[lp])
+            walked = False
+            for k in np.argsort(th, kind="stable"):
+                if th[k] >= _WALK_TIP:
+                    break
+                if (int(lp[k]), int(lp[k - 1]), int(lp[(k + 1) % N])) in tried:
+                    continue
+                tried.add((int(lp[k]), int(lp[k - 1]), int(lp[(k + 1) % N])))
+                m = self._tip_node(lp, int(k))
+                if m is None:
+                    continue
+                b, tip, t = lp[k - 1], lp[k], lp[(k + 1) % N]
+                node = nodes.add(m[None, :], np.array([0.5 * (nodes.h[b] + nodes.h[t])]), True)
+                nodes.quads.append(np.array([b, tip, t, node[0]]))
+                lp[k] = node[0]
+                self.walked.append(int(node[0]))
+                walked = True
+                break
+            if not walked:
+                break
+        return lp
+
+    def _tip_node(self, lp, k):
+        """The fourth node ``m`` of the quad ``[b, tip, t, m]`` at the sharp corner ``k``.
+
+        Tried at the points ``_TIP_WEIGHTS`` of the hull of ``b``, ``t`` and their
+        own neighbours, at the points ``_TIP_CONE`` of the corner's own wedge beyond
+        ``b t`` (at a reflex ``b`` next to a 0° tip only a sliver of it is left, by
+        ``t``), and at the kite node when there is one: the candidate whose
+        quad's corners at ``b``, ``t`` and ``m``, and the corners left to the loop at
+        ``b`` and ``t``, have the best worst sine, neither line ``b m``, ``t m``
+        crossing the loop, nor any loop node inside the quad. None if none is valid.
+        """
+        xy = self.nodes.xy
+        N = len(lp)
+        bp, b, tip, t, tn = (lp[(k + d) % N] for d in (-2, -1, 0, 1, 2))
+        cand = list(_TIP_WEIGHTS @ xy[[b, t, bp, tn]])
+        cand += list(xy[tip] + _TIP_CONE @ np.array([xy[b] - xy[tip], xy[t] - xy[tip]]))
+        nxt, prv = xy[t] - xy[tip], xy[b] - xy[tip]
+        ang = float(_ccw_angle(nxt[0], nxt[1], prv[0], prv[1]))
+        kite = kite_node(xy[tip], nxt, prv, ang, _PINCH_LEGS) if 0 < ang < np.pi / 2 else None
+        if kite is not None:
+            cand.append(kite)
+        M = np.array(cand)
+
+        # the quad's corners at b, t, m and the loop's new corners at b and t (sines)
+        def sines(p, q, r):  # corner at q, from q->r counter-clockwise to q->p
+            u, v = r - q, p - q
+            cr = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+            return cr / np.maximum(np.hypot(*u.T) * np.hypot(*v.T), 1e-300)
+
+        Pb, Pt, Pbp, Ptn, Ptip = (np.broadcast_to(xy[i], M.shape) for i in (b, t, bp, tn, tip))
+        q_b, q_t, q_m = sines(M, Pb, Ptip), sines(Ptip, Pt, M), sines(Pt, M, Pb)
+        l_b = np.where(_ccw_angle(*(M - Pb).T, *(Pbp - Pb).T) < np.pi, sines(Pbp, Pb, M), 1.0)
+        l_t = np.where(_ccw_angle(*(Ptn - Pt).T, *(M - Pt).T) < np.pi, sines(M, Pt, Ptn), 1.0)
+        score = np.minimum.reduce([q_b, q_t, q_m, l_b, l_t])
+        ea, eb = lp, np.roll(lp, -1)
+        A, B = xy[ea], xy[eb]
+        for c in np.argsort(-score, kind="stable"):
+            if score[c] <= _WALK_MIN_SINE:
+                return None
+            m = M[c]
+            ends = np.array([xy[b], xy[t]])
+            ids = np.array([b, t])
+            mid = np.array([-1, -1])
+            if self._blocked(ends, np.array([m, m]), ids, mid, A, B, ea, eb).any():
+                continue
+            quad = np.array([xy[b], xy[tip], xy[t], m])
+            lo, hi = quad.min(0), quad.max(0)
+            near = np.flatnonzero(((A >= lo) & (A <= hi)).all(1))
+            near = near[~np.isin(lp[near], [b, tip, t])]
+            if len(near) and any(point_in_loop(A[i], quad) for i in near):
+                continue
+            return m
+        return None
 
     def _blocked(self, *args):
         if self.kernels is not None:
@@ -988,6 +1109,7 @@ def split_loops(
     *,
     compiled=None,
     lattices: dict | None = None,
+    walked: list | None = None,
 ):
     """Mesh a face given by its discretized boundary loops into quads.
 
@@ -1004,6 +1126,11 @@ def split_loops(
         Size lattices already built for these boundaries (keyed by their
         nodes), filled in here: the variants of one face sample a variable
         size once, not once per variant.
+    walked : list, optional
+        Horn mode (``_face._horn_fallback``): the sharp corners without a kite get
+        quads walked into them (``_Splitter._walk_tips``) and the kites of touching
+        loops a corner sine of at least ``KITE_MIN_SINE``; the list is filled
+        with the indices of the walked nodes.
 
     Returns
     -------
@@ -1032,7 +1159,10 @@ def split_loops(
             if lattices is not None:
                 lattices[key] = lattice
     sp = _Splitter(nodes, size, options, kernels, lattice)
+    sp.walk = walked is not None
     single = sp.merge_holes(loops)
     sp.run(single)
+    if walked is not None:
+        walked.extend(sp.walked)
     quads = np.array(nodes.quads, dtype=np.int64).reshape(-1, 4)
     return nodes.xy[: nodes.n].copy(), quads, nodes.h[: nodes.n].copy()

@@ -191,3 +191,34 @@ def test_tie_rod_every_face():
     assert not m.failed_faces, m.failed_faces
     assert _free_edges(m.quads) == 0
     assert cadquad.quality(m).sj_min > 0
+
+
+# -- fixed: planar slivers with a 1.4° tip, 0.04 wide under h = 2.9 (piattello) --------
+def test_sliver_horns_are_meshed_in_horn_mode():
+    # occt_bug27453_165-174_piattello faces 3 and 121 (extracted): curved triangles 0.7
+    # long and 0.042 wide whose curved side bulges into them (181-182° at its nodes),
+    # with a 1.4° tip. Before: the splitter's lines there crossed at grazing angles, the
+    # make-up and smoothing pulled nodes across the sides, and 5 repair rounds failed.
+    # Now the failed face is meshed again in horn mode (_face._horn_fallback): a row of
+    # quads walked into the tip (_split._Splitter._walk_tips).
+    path = PARTS / "occt_bug27453_slivers.step"
+    m = cadquad.mesh(path, size=2.8865, errors="skip")
+    assert not m.failed_faces, m.failed_faces
+    assert sorted(m.faces) == [1, 2]
+    assert cadquad.quality(m).sj_min > 0  # all quads, none inverted
+    P, Q = np.asarray(m.points), np.asarray(m.quads)
+    d1, d2 = P[Q[:, 2]] - P[Q[:, 0]], P[Q[:, 3]] - P[Q[:, 1]]
+    area = 0.5 * np.linalg.norm(np.cross(d1, d2), axis=1).sum()
+    # the CAD area, and the sagittas of the chords of the side that bulges into the sliver
+    assert area == pytest.approx(2 * 0.0098623, rel=0.1)
+    assert m.n_quads < 60
+
+
+@pytest.mark.slow
+def test_piattello_every_face():
+    path = PARTS / "occt_bug27453_165-174_piattello.stp"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(path, size=2.8865, errors="skip")
+    assert not m.failed_faces, m.failed_faces
+    assert cadquad.quality(m).sj_min > 0

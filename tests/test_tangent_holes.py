@@ -58,11 +58,23 @@ def _check(loops, size=1.0):
     return P, Q
 
 
-@pytest.mark.parametrize("n", [12, 16, 24])  # 40: legs 1 and 0.31 at the tip, no kite
+@pytest.mark.parametrize("n", [12, 16, 24])
 def test_hole_tangent_to_the_outer_loop(n):
     outer = _rectangle(10, 6)
     hole = _circle((2.0, 3.0), 2.0, n, np.pi)  # its first node is the outer's (0, 3)
     assert shapely.Polygon(outer, holes=[hole]).is_valid  # touching rings: a valid polygon
+    _check([outer, hole])
+
+
+@pytest.mark.parametrize("n", [32, 40, 64])
+def test_hole_tangent_with_unequal_legs_at_the_cusp(n):
+    # the outer loop's unit segments beside the circle's 0.39 (n = 32) to 0.196 (64):
+    # legs 2.6x to 5x apart, a kite flat or none (_PINCH_LEGS). Before: MeshingError
+    # (invalid quads at the cusp); now the face is meshed again in horn mode
+    # (_face._horn_fallback): kites only with a corner sine of 0.2 at b and t, and a
+    # row of quads walked into each cusp (_split._Splitter._walk_tips). n = 48 still fails.
+    outer = _rectangle(10, 6)
+    hole = _circle((2.0, 3.0), 2.0, n, np.pi)
     _check([outer, hole])
 
 
