@@ -222,3 +222,19 @@ def test_piattello_every_face():
         m = cadquad.mesh(path, size=2.8865, errors="skip")
     assert not m.failed_faces, m.failed_faces
     assert cadquad.quality(m).sj_min > 0
+
+
+# -- open: a B-spline face with a spike into a 0° corner (OCCT bug32596's ABC part) ----
+@pytest.mark.xfail(strict=True, reason="0° spike: layout crossing or a fold at the tip")
+def test_spike_into_a_zero_degree_corner():
+    # occt_bug32596_abc_0_13 face 4 (extracted; faces 5, 14, 66 are its copies): two
+    # edges meet tangentially, the spike 0.05 wide 1 from its tip. At round 0 the flat
+    # mesh is valid in horn mode but its thin quads fold on the surface; halving the
+    # size brings nodes where the spike is narrower than the layout's error (1e-4 at
+    # 0.4 from the tip), and the two edges' nodes cross there (self-intersecting).
+    path = PARTS / "occt_bug32596_spike.step"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = cadquad.mesh(path, size=0.99, errors="skip")
+    assert not m.failed_faces
+    assert cadquad.quality(m).sj_min > 0
