@@ -25,6 +25,7 @@ nodes), updated in O(1) per swap, so a child is built only if it is kept.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -130,12 +131,23 @@ def _swaps(r: _Rules, Q, val, down, up):
 
 
 def count_beam(
-    P, quads, fixed, cheap, *, depth: int = 8, width: int = 50, climb: float = 4.0, guard=_GUARD
+    P,
+    quads,
+    fixed,
+    cheap,
+    *,
+    depth: int = 8,
+    width: int = 50,
+    climb: float = 4.0,
+    guard=_GUARD,
+    kernels=None,
 ):
     """The meshes a beam search over swaps finds cheaper, or with fewer irregular interior nodes.
 
     Returns a list of ``(cost, irregular interior nodes, quads)``, in the order
     met, and the start's ``(cost, irregular interior nodes)`` (module docstring).
+    ``kernels``: the compiled kernels (``_kernels.get_kernels()``), whose
+    ``count_beam`` searches the same meshes in the same order.
     """
     r = _Rules(P, quads, fixed, cheap, guard)
     Q0 = [list(q) for q in np.asarray(quads, dtype=np.int64).tolist()]
@@ -143,11 +155,21 @@ def count_beam(
     fx = r.fx
     c0 = sum(r.cost(v, n) for v, n in enumerate(val0) if n)
     inner0 = sum(1 for v, n in enumerate(val0) if n and not fx[v] and n != 4)
+    most = max(val0) + depth + 2  # no node gains more than one quad a step
+    tab = [[r.cost(v, n) for n in range(most + 1)] for v in range(len(val0))]  # cost by quads
+    s = np.sort(np.asarray(quads), axis=1)
+    if kernels is not None and not (s[:, 1:] == s[:, :-1]).any():  # repeated nodes: the reference
+        fc, fi, fq = kernels.count_beam(
+            np.ascontiguousarray(quads, dtype=np.int64), np.asarray(val0, dtype=np.int64),
+            np.asarray(tab, dtype=np.float64), np.ascontiguousarray(fixed, dtype=bool),
+            np.ascontiguousarray(np.asarray(P, dtype=np.float64)[:, :2]), float(r.cg),
+            float(c0), int(inner0), int(depth), int(width), float(climb),
+            sys.version_info >= (3, 12),  # math.hypot's algorithm, which the kernel follows
+        )  # fmt: skip
+        return [(float(c), int(i), q) for c, i, q in zip(fc, fi, fq)], (c0, inner0)
     h0 = 0
     for q in Q0:
         h0 ^= r.key(q)
-    most = max(val0) + depth + 2  # no node gains more than one quad a step
-    tab = [[r.cost(v, n) for n in range(most + 1)] for v in range(len(val0))]  # cost by quads
     beam = [(c0, inner0, Q0, val0, h0)]
     seen, found = {h0}, []
     for _ in range(depth):

@@ -441,10 +441,13 @@ def _beam_descent(judge, best, best_score):
     rounds end when one keeps nothing.
     """
     nb = judge.nb
+    kernels = get_kernels() if judge.compiled else None  # the same search, compiled
     for _ in range(BEAM_ROUNDS):
         start, start_score = best, best_score
         Ps, Qs, fixed, cheap = _anneal_start(start, nb)
-        found, _ = count_beam(Ps, Qs, fixed, cheap, depth=BEAM_DEPTH, width=BEAM_WIDTH)
+        found, _ = count_beam(
+            Ps, Qs, fixed, cheap, depth=BEAM_DEPTH, width=BEAM_WIDTH, kernels=kernels
+        )
         ranked = sorted(found, key=lambda f: (_valence_counts(Ps, f[2], nb), f[0]))
         for _, _, Q in ranked[:BEAM_CANDIDATES]:
             got = judge(start, start_score, Q, best_score, beam=True)

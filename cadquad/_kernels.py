@@ -67,6 +67,7 @@ _PUBLIC = (
     "worst_corner",
     "color_rounds",
     "count_anneal",
+    "count_beam",
 )
 
 

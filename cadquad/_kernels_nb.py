@@ -1,4 +1,4 @@
-"""numba transcriptions of the hot loops: splitter, smoother, glide, look-ahead, anneal."""
+"""numba transcriptions of the hot loops: splitter, smoother, glide, look-ahead, anneal, beam."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import math
 
 import numba as nb
 import numpy as np
+from numba import types
+from numba.typed import Dict, List
 
 from ._linesize import MAX_SAMPLES, REL_FLAT, SAMPLES_PER_H
 from ._shepard_nb import shepard_charges, shepard_level, shepard_refine, shepard_sums  # noqa: F401
@@ -2867,3 +2869,231 @@ def count_anneal(xy, quads, fx, ch, ideal, pick, luck, cg, v312):
             best = cur
             best_q[:] = Q
     return best_q
+
+
+# -- beam search over swaps (reference: ``_beam.count_beam``) --------------------
+# Line by line the reference's loop (``_beam._swaps`` and the beam) on arrays:
+# the costs by quads (``tab``) and the start's cost come from the reference's
+# ``_Rules``, so every cost is the same float, and the corner guards take
+# Python's hypot (``_py_hypot``). Only the meshes' keys differ: a splitmix64
+# hash of each quad's sorted nodes instead of the reference's seeded draws;
+# both tell meshes apart (a mesh is the XOR of its quads' keys), so the same
+# meshes are skipped as seen, barring a 62-bit collision. The kids are ranked
+# by a stable sort on (cost, irregular interior nodes), as ``list.sort`` does.
+
+_B_MASK = np.uint64((1 << 62) - 1)
+
+
+@nb.njit(cache=True)
+def _b_mix(x):
+    """splitmix64's finaliser (on uint64, wrapping)."""
+    x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    return x ^ (x >> np.uint64(31))
+
+
+@nb.njit(cache=True)
+def _b_key(q0, q1, q2, q3):
+    """The key of a quad by its sorted nodes."""
+    s = np.sort(np.array([q0, q1, q2, q3], dtype=np.int64))
+    h = np.uint64(0x9E3779B97F4A7C15)
+    for t in range(4):
+        h = _b_mix(h ^ np.uint64(s[t]))
+    return h & _B_MASK
+
+
+@nb.njit(cache=True)
+def _b_swaps(Q, val, down, up, fx, n):
+    """Reference: ``_beam._swaps``; rows ``(k, k2, s, b, c1, d1, a, e, f)`` and their Δcost."""
+    nq = Q.shape[0]
+    em = Dict.empty(types.int64, types.int64)  # edge key -> edge id
+    e_cnt = np.zeros(4 * nq, dtype=np.int64)
+    e_k = np.zeros(4 * nq, dtype=np.int64)
+    e_i = np.zeros(4 * nq, dtype=np.int64)
+    e_k2 = np.zeros(4 * nq, dtype=np.int64)
+    side = np.empty((nq, 4), dtype=np.int64)
+    ne = 0
+    for k in range(nq):
+        for i in range(4):
+            a, b = Q[k, i], Q[k, (i + 1) % 4]
+            key = a * n + b if a < b else b * n + a
+            if key in em:
+                eid = em[key]
+            else:
+                eid = ne
+                em[key] = eid
+                ne += 1
+            c = e_cnt[eid]
+            if c == 0:
+                e_k[eid], e_i[eid] = k, i
+            elif c == 1:
+                e_k2[eid] = k
+            e_cnt[eid] = c + 1
+            side[k, i] = eid
+    bad = np.zeros(n, dtype=np.bool_)
+    for v in range(n):
+        bad[v] = down[v] < 0 or up[v] < 0
+    listed = np.zeros(ne, dtype=np.bool_)
+    order = np.empty(ne, dtype=np.int64)
+    m = 0
+    for k in range(nq):
+        if bad[Q[k, 0]] or bad[Q[k, 1]] or bad[Q[k, 2]] or bad[Q[k, 3]]:
+            for i in range(4):
+                eid = side[k, i]
+                if not listed[eid]:
+                    listed[eid] = True
+                    order[m] = eid
+                    m += 1
+    rows = np.empty((2 * m, 9), dtype=np.int64)
+    deltas = np.empty(2 * m, dtype=np.float64)
+    r = 0
+    for t in range(m):
+        eid = order[t]
+        if e_cnt[eid] != 2:
+            continue
+        k, i, k2 = e_k[eid], e_i[eid], e_k2[eid]
+        a, b = Q[k, i], Q[k, (i + 1) % 4]
+        j = 0
+        while Q[k2, j] != b:
+            j += 1
+        if Q[k2, (j + 1) % 4] != a:
+            continue
+        c1, d1 = Q[k, (i + 2) % 4], Q[k, (i + 3) % 4]
+        e, f = Q[k2, (j + 2) % 4], Q[k2, (j + 3) % 4]
+        if c1 == e or c1 == f or d1 == e or d1 == f:
+            continue
+        if (not fx[a] and val[a] <= 3) or (not fx[b] and val[b] <= 3) or min(val[a], val[b]) <= 1:
+            continue
+        hexa = (b, c1, d1, a, e, f)
+        lose = down[a] + down[b]
+        for s in (1, 2):
+            c, d = hexa[s], hexa[s + 3]
+            if (not fx[c] and val[c] >= 6) or (not fx[d] and val[d] >= 6):
+                continue
+            if min(min(down[a], down[b]), min(up[c], up[d])) > 0:
+                continue
+            rows[r, 0], rows[r, 1], rows[r, 2] = k, k2, s
+            for u in range(6):
+                rows[r, 3 + u] = hexa[u]
+            deltas[r] = lose + up[c] + up[d]
+            r += 1
+    return rows[:r], deltas[:r]
+
+
+@nb.njit(cache=True)
+def count_beam(Q0, val0, tab, fx, xy, cg, c0, inner0, depth, width, climb, v312):
+    """Reference: ``_beam.count_beam``'s search; returns the found meshes' costs, counts, quads."""
+    n, nq = val0.shape[0], Q0.shape[0]
+    h0 = np.uint64(0)
+    for k in range(nq):
+        h0 ^= _b_key(Q0[k, 0], Q0[k, 1], Q0[k, 2], Q0[k, 3])
+    BQ = np.empty((1, nq, 4), dtype=np.int64)
+    BQ[0] = Q0
+    BV = np.empty((1, n), dtype=np.int64)
+    BV[0] = val0
+    Bc = np.array([c0])
+    Bi = np.array([inner0])
+    Bh = np.array([h0])
+    seen = Dict.empty(types.uint64, types.boolean)
+    seen[h0] = True
+    f_cost = List.empty_list(types.float64)
+    f_inner = List.empty_list(types.int64)
+    f_Q = List.empty_list(types.int64[:, :])
+    down = np.zeros(n, dtype=np.float64)
+    up = np.zeros(n, dtype=np.float64)
+    qa = np.empty(4, dtype=np.int64)
+    qb = np.empty(4, dtype=np.int64)
+    for _ in range(depth):
+        k_cost = List.empty_list(types.float64)
+        k_inner = List.empty_list(types.int64)
+        k_at = List.empty_list(types.int64)
+        k_rows = List.empty_list(types.int64[:])
+        k_h = List.empty_list(types.uint64)
+        for at in range(BQ.shape[0]):
+            c, inner, h = Bc[at], Bi[at], Bh[at]
+            Q, val = BQ[at], BV[at]
+            for v in range(n):
+                x = val[v]
+                down[v] = tab[v, x - 1] - tab[v, x] if x > 0 else 0.0
+                up[v] = tab[v, x + 1] - tab[v, x]
+            rows, deltas = _b_swaps(Q, val, down, up, fx, n)
+            for r in range(rows.shape[0]):
+                delta = deltas[r]
+                if c + delta > c0 + climb:
+                    continue
+                k, k2, s = rows[r, 0], rows[r, 1], rows[r, 2]
+                for t in range(4):
+                    qa[t] = rows[r, 3 + (s + t) % 6]
+                    qb[t] = rows[r, 3 + (s + 3 + t) % 6]
+                hn = (
+                    h
+                    ^ _b_key(Q[k, 0], Q[k, 1], Q[k, 2], Q[k, 3])
+                    ^ _b_key(Q[k2, 0], Q[k2, 1], Q[k2, 2], Q[k2, 3])
+                    ^ _b_key(qa[0], qa[1], qa[2], qa[3])
+                    ^ _b_key(qb[0], qb[1], qb[2], qb[3])
+                )
+                if hn in seen or not (
+                    _a_corners_ok(xy, fx, qa[0], qa[1], qa[2], qa[3], cg, v312)
+                    and _a_corners_ok(xy, fx, qb[0], qb[1], qb[2], qb[3], cg, v312)
+                ):
+                    continue
+                seen[hn] = True
+                dn = 0
+                a, b, cc, dd = rows[r, 6], rows[r, 3], rows[r, 3 + s], rows[r, 6 + s]
+                for v, dv in ((a, -1), (b, -1), (cc, 1), (dd, 1)):
+                    if not fx[v]:
+                        dn += int(val[v] + dv != 4) - int(val[v] != 4)
+                k_cost.append(c + delta)
+                k_inner.append(inner + dn)
+                k_at.append(at)
+                k_rows.append(rows[r].copy())
+                k_h.append(hn)
+        nk = len(k_cost)
+        kc = np.empty(nk, dtype=np.float64)
+        ki = np.empty(nk, dtype=np.int64)
+        for t in range(nk):
+            kc[t], ki[t] = k_cost[t], k_inner[t]
+        rank = np.argsort(ki, kind="mergesort")
+        rank = rank[np.argsort(kc[rank], kind="mergesort")]
+        nBQ = np.empty((min(width, nk), nq, 4), dtype=np.int64)
+        nBV = np.empty((min(width, nk), n), dtype=np.int64)
+        nBc = np.empty(min(width, nk), dtype=np.float64)
+        nBi = np.empty(min(width, nk), dtype=np.int64)
+        nBh = np.empty(min(width, nk), dtype=np.uint64)
+        kept = 0
+        for t in range(nk):
+            o = rank[t]
+            cost, inner = kc[o], ki[o]
+            keep = kept < width
+            gain = cost < c0 - 1e-9 or inner < inner0
+            if not (keep or gain):
+                continue
+            row, at = k_rows[o], k_at[o]
+            s = row[2]
+            Q = BQ[at].copy()
+            for u in range(4):
+                Q[row[0], u] = row[3 + (s + u) % 6]
+                Q[row[1], u] = row[3 + (s + 3 + u) % 6]
+            if gain:
+                f_cost.append(cost)
+                f_inner.append(inner)
+                f_Q.append(Q)
+            if keep:
+                nBQ[kept] = Q
+                nBV[kept] = BV[at]
+                nBV[kept, row[6]] -= 1
+                nBV[kept, row[3]] -= 1
+                nBV[kept, row[3 + s]] += 1
+                nBV[kept, row[6 + s]] += 1
+                nBc[kept], nBi[kept], nBh[kept] = cost, inner, k_h[o]
+                kept += 1
+        BQ, BV, Bc, Bi, Bh = nBQ[:kept], nBV[:kept], nBc[:kept], nBi[:kept], nBh[:kept]
+        if kept == 0:
+            break
+    nf = len(f_cost)
+    out_c = np.empty(nf, dtype=np.float64)
+    out_i = np.empty(nf, dtype=np.int64)
+    out_Q = np.empty((nf, nq, 4), dtype=np.int64)
+    for t in range(nf):
+        out_c[t], out_i[t], out_Q[t] = f_cost[t], f_inner[t], f_Q[t]
+    return out_c, out_i, out_Q

@@ -7,10 +7,10 @@ pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
 calls directly), the size fields' kernels, the worst pass's pattern search,
-the regularity anneal and the size caps' point-set cells (one level, and a face's
-levels at once). While it runs, a
-lock file in the temporary directory holds its pid, so a second run of
-cadquad waits for it instead of compiling again. It runs at a lower priority
+the regularity anneal and its beam search, and the size caps' point-set
+cells (one level, and a face's levels at once). While it runs, a lock file
+in the temporary directory holds its pid, so a second run of cadquad waits
+for it instead of compiling again. It runs at a lower priority
 (``nice``), so the run that started it keeps the CPU it needs.
 """
 
@@ -59,6 +59,10 @@ def warm_up() -> None:
 
     fixed = np.arange(9) < 8
     count_anneal(P, np.argsort(order)[quads], fixed, fixed, 50, 0, kernels=get_kernels())
+    # the beam search over swaps (``_beam_nb.count_beam``) on the same grid
+    from ._beam import count_beam
+
+    count_beam(P, np.argsort(order)[quads], fixed, fixed, depth=2, width=3, kernels=get_kernels())
     # the size caps' point-set cells (``_features_nb.cells_nearest``), kernels loaded,
     # and a face's model caps, all levels at once (``_features_nb.capped_levels``)
     from ._features import ThinFeatureCap, _PointSet, point_caps

@@ -512,3 +512,48 @@ def test_colouring_kernel_gives_the_reference_s_colours():
         for x, y in zip(a, b):
             np.testing.assert_array_equal(x, y)
     assert len(color_nodes(*cases[-1])) >= 3
+
+
+def _beam_starts(monkeypatch, geometry, size):
+    """The arguments ``_face._beam_descent`` passes to ``count_beam`` (every round) on a face."""
+    import cadquad
+    import cadquad._face as face
+
+    calls = []
+    real = face.count_beam
+
+    def spy(P, Q, fixed, cheap, **kw):
+        calls.append((P.copy(), Q.copy(), fixed.copy(), cheap.copy()))
+        return real(P, Q, fixed, cheap, **kw)
+
+    monkeypatch.setattr(face, "count_beam", spy)
+    cadquad.mesh(geometry, size=size, compiled=True)
+    monkeypatch.undo()
+    assert calls, "the face had no beam descent"
+    return calls
+
+
+@pytest.mark.parametrize("case", ["strip_03", "random_0", "random_1"])
+def test_count_beam_kernel_matches_reference(case, monkeypatch):
+    """Same meshes found, in the same order, at the same costs: the strip's rounds, random faces."""
+    from shapely.geometry import box
+
+    from cadquad._beam import count_beam
+    from cadquad._face import BEAM_DEPTH, BEAM_WIDTH
+
+    if case == "strip_03":
+        starts = _beam_starts(monkeypatch, box(0, 0, 1, 0.3), lambda p: 0.03 + 0.3 * p[:, 1])
+    else:
+        P, Q, fixed, cheap, _ = _random_graded_face(int(case[-1]))
+        starts = [(P, Q, fixed, cheap)]
+    found = 0
+    for P, Q, fixed, cheap in starts:
+        kw = dict(depth=BEAM_DEPTH, width=BEAM_WIDTH)
+        ref, start = count_beam(P, Q, fixed, cheap, **kw)
+        fast, fast_start = count_beam(P, Q, fixed, cheap, kernels=get_kernels(), **kw)
+        assert fast_start == start and len(fast) == len(ref)
+        for (c, i, q), (fc, fi, fq) in zip(ref, fast):
+            assert (c, i) == (fc, fi)
+            np.testing.assert_array_equal(q, fq)
+        found += len(ref)
+    assert found >= 5  # the searches found meshes: the loop was exercised
