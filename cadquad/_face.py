@@ -402,7 +402,8 @@ class _Judge:
                 h = size(P)
             if _regularity(P, Q, h, nb)[2] < floor[1] - _POLISH_REACH:
                 return None  # further from the floor than the polish ever takes it
-            P = range_polish(P, Q, np.arange(len(P)) < nb, size)
+            kernels = get_kernels() if self.compiled else None  # the same points, compiled
+            P = range_polish(P, Q, np.arange(len(P)) < nb, size, kernels=kernels)
             worst = float(corner_jacobians(P, Q).min())
         if size.constant is None:
             h = size(P)

@@ -68,6 +68,9 @@ _PUBLIC = (
     "color_rounds",
     "count_anneal",
     "count_beam",
+    "polish_geometry",
+    "polish_squares",
+    "polish_gradient",
 )
 
 

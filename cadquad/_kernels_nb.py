@@ -3097,3 +3097,92 @@ def count_beam(Q0, val0, tab, fx, xy, cg, c0, inner0, depth, width, climb, v312)
     for t in range(nf):
         out_c[t], out_i[t], out_Q[t] = f_cost[t], f_inner[t], f_Q[t]
     return out_c, out_i, out_Q
+
+
+# -- node polish (reference: ``_smooth._polish_terms``) ----------------------------
+# The arithmetic of the energy and its gradient in the reference's order; the
+# logs and the sums are left to numpy (``_smooth._CompiledTerms``), whose SIMD
+# log can differ from numba's in the last bit.
+
+
+@nb.njit(cache=True)
+def polish_geometry(P, i0, i1, cn, ci, cp, floor, s0, L2, sj, gap):
+    """Reference: ``_smooth._polish_terms`` up to its logs (``L2``, ``sj``, ``gap``).
+
+    The squared edge lengths, the corners' scaled Jacobians and their barrier
+    gaps; False if a corner is under ``floor``.
+    """
+    for j in range(i0.shape[0]):
+        vx = P[i0[j], 0] - P[i1[j], 0]
+        vy = P[i0[j], 1] - P[i1[j], 1]
+        L2[j] = vx * vx + vy * vy
+    ok = True
+    for t in range(ci.shape[0]):
+        o = ci[t]
+        e1x, e1y = P[cn[t], 0] - P[o, 0], P[cn[t], 1] - P[o, 1]
+        e2x, e2y = P[cp[t], 0] - P[o, 0], P[cp[t], 1] - P[o, 1]
+        cr = e1x * e2y - e1y * e2x
+        s = cr / np.sqrt((e1x * e1x + e1y * e1y) * (e2x * e2x + e2y * e2y))
+        sj[t] = s
+        if not s >= floor:
+            ok = False
+        gap[t] = s - floor if s < s0 else s0 - floor
+    return ok
+
+
+@nb.njit(cache=True)
+def polish_squares(logL, logh, sj, c_edge, s0, dd, dcdc):
+    """Reference: ``_polish_terms``'s squared edge excesses and corner shortfalls."""
+    for j in range(logL.shape[0]):
+        lr = 0.5 * logL[j] - logh[j]
+        d = max(0.0, abs(lr) - c_edge)
+        dd[j] = d * d
+    for t in range(sj.shape[0]):
+        dc = max(0.0, s0 - sj[t])
+        dcdc[t] = dc * dc
+
+
+@nb.njit(cache=True)
+def polish_gradient(P, i0, i1, cn, ci, cp, logL, logh, c_edge, s0, gap, wc, barrier, G, g):
+    """Reference: ``_polish_terms``'s gradient, summed node by node in ``np.bincount``'s order."""
+    G[:] = 0.0
+    ne = i0.shape[0]
+    for j in range(ne):
+        vx = P[i0[j], 0] - P[i1[j], 0]
+        vy = P[i0[j], 1] - P[i1[j], 1]
+        L2 = vx * vx + vy * vy
+        lr = 0.5 * logL[j] - logh[j]
+        d = max(0.0, abs(lr) - c_edge)
+        f = 2.0 * d * np.sign(lr) / L2
+        g[j, 0], g[j, 1] = f * vx, f * vy
+    for j in range(ne):
+        G[i0[j], 0] += g[j, 0]
+        G[i0[j], 1] += g[j, 1]
+    for j in range(ne):
+        G[i1[j], 0] += -g[j, 0]
+        G[i1[j], 1] += -g[j, 1]
+    nc = ci.shape[0]
+    for t in range(nc):
+        o = ci[t]
+        e1x, e1y = P[cn[t], 0] - P[o, 0], P[cn[t], 1] - P[o, 1]
+        e2x, e2y = P[cp[t], 0] - P[o, 0], P[cp[t], 1] - P[o, 1]
+        cr = e1x * e2y - e1y * e2x
+        n1 = e1x * e1x + e1y * e1y
+        n2 = e2x * e2x + e2y * e2y
+        sj = cr / np.sqrt(n1 * n2)
+        dc = max(0.0, s0 - sj)
+        near = 1.0 if sj < s0 else 0.0
+        f = (-2.0 * wc * dc - barrier * near / gap[t]) * sj
+        g[ne + t, 0] = f * (e2y / cr - e1x / n1)
+        g[ne + t, 1] = f * (-e2x / cr - e1y / n1)
+        g[ne + nc + t, 0] = f * (-e1y / cr - e2x / n2)
+        g[ne + nc + t, 1] = f * (e1x / cr - e2y / n2)
+    for t in range(nc):
+        G[cn[t], 0] += g[ne + t, 0]
+        G[cn[t], 1] += g[ne + t, 1]
+    for t in range(nc):
+        G[cp[t], 0] += g[ne + nc + t, 0]
+        G[cp[t], 1] += g[ne + nc + t, 1]
+    for t in range(nc):
+        G[ci[t], 0] += -(g[ne + t, 0] + g[ne + nc + t, 0])
+        G[ci[t], 1] += -(g[ne + t, 1] + g[ne + nc + t, 1])

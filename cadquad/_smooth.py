@@ -429,7 +429,51 @@ def _polish_terms(P, h, edges, corners, floor, margin, s0, wc, grad=True):
     return E, np.column_stack([np.bincount(at, w[:, 0], n), np.bincount(at, w[:, 1], n)])
 
 
-def range_polish(points, quads, fixed, size, *, iterations: int = POLISH_ITERATIONS):
+class _CompiledTerms:
+    """:func:`_polish_terms` through the kernels (``_kernels_nb.polish_*``): the same floats.
+
+    The kernels do the arithmetic in the reference's order (the gradient summed
+    node by node in ``np.bincount``'s order); the logs and the sums stay
+    numpy's (its SIMD log can differ from numba's in the last bit, its sums
+    are pairwise), and the log of each edge's ``h`` is taken once per ``h``.
+    """
+
+    def __init__(self, kernels, edges, corners, floor, margin, s0, wc):
+        self.k = kernels
+        self.i0, self.i1 = (np.ascontiguousarray(a, dtype=np.int64) for a in edges)
+        self.cn, self.ci, self.cp = (np.ascontiguousarray(a, dtype=np.int64) for a in corners)
+        self.floor, self.s0, self.wc = floor, s0, wc
+        self.c_edge = 0.5 * np.log(2.0) - margin
+        ne, nc = len(self.i0), len(self.ci)
+        self.L2, self.dd = np.empty(ne), np.empty(ne)
+        self.sj, self.gap, self.dcdc = np.empty(nc), np.empty(nc), np.empty(nc)
+        self.g = np.empty((ne + 2 * nc, 2))
+        self.h = self.logh = None
+
+    def __call__(self, P, h, grad=True):
+        """``(energy, gradient)`` as :func:`_polish_terms` gives them."""
+        k, i0, i1, cn, ci, cp = self.k, self.i0, self.i1, self.cn, self.ci, self.cp
+        if h is not self.h:
+            self.h, self.logh = h, np.log(0.5 * (h[i0] + h[i1]))
+        if not k.polish_geometry(
+            P, i0, i1, cn, ci, cp, self.floor, self.s0, self.L2, self.sj, self.gap
+        ):
+            return np.inf, None
+        logL = np.log(self.L2)
+        k.polish_squares(logL, self.logh, self.sj, self.c_edge, self.s0, self.dd, self.dcdc)
+        barrier = np.log(self.gap / (self.s0 - self.floor)).sum()
+        E = float(self.dd.sum() + self.wc * self.dcdc.sum() - _BARRIER * barrier)
+        if not grad:
+            return E, None
+        G = np.empty((len(P), 2))
+        k.polish_gradient(
+            P, i0, i1, cn, ci, cp, logL, self.logh, self.c_edge, self.s0, self.gap, self.wc,
+            _BARRIER, G, self.g,
+        )  # fmt: skip
+        return E, G
+
+
+def range_polish(points, quads, fixed, size, *, iterations: int = POLISH_ITERATIONS, kernels=None):
     """Move the free nodes so that more edges have a length within [h/√2, √2 h].
 
     Beyond the paper (issue 16). The smoother's size term asks each corner for
@@ -443,7 +487,8 @@ def range_polish(points, quads, fixed, size, *, iterations: int = POLISH_ITERATI
     scaled Jacobian under ``POLISH_JACOBIAN``. No step may take a corner under
     the smaller of the input's worst corner and ``POLISH_JACOBIAN``, so the
     worst element never gets worse (nor does a valid mesh become invalid).
-    Fixed nodes never move. Returns the new points.
+    Fixed nodes never move. Returns the new points. ``kernels``: the compiled
+    kernels (``_kernels.get_kernels()``), which give the same points.
     """
     from ._quality import unique_edges
 
@@ -458,10 +503,15 @@ def range_polish(points, quads, fixed, size, *, iterations: int = POLISH_ITERATI
     floor = min(float(sj0.min()), POLISH_JACOBIAN) - POLISH_SLACK
     if not free.any() or floor <= 0:
         return P
-    terms = partial(
-        _polish_terms, edges=edges, corners=corners, floor=floor, margin=POLISH_MARGIN,
-        s0=POLISH_JACOBIAN, wc=POLISH_CORNER_WEIGHT,
-    )  # fmt: skip
+    if kernels is not None:  # the same energies and gradients, compiled
+        terms = _CompiledTerms(
+            kernels, edges, corners, floor, POLISH_MARGIN, POLISH_JACOBIAN, POLISH_CORNER_WEIGHT
+        )
+    else:
+        terms = partial(
+            _polish_terms, edges=edges, corners=corners, floor=floor, margin=POLISH_MARGIN,
+            s0=POLISH_JACOBIAN, wc=POLISH_CORNER_WEIGHT,
+        )  # fmt: skip
     step, last, E = 1e-4, np.inf, np.inf
     for it in range(iterations):
         if it % 20 == 0:

@@ -7,10 +7,10 @@ pipeline passes (numba caches one entry per type signature): a graded face
 with a hole (splitter, closure, smoother, and 3-5 pairs for the glide) and a
 face with a sharp tip, and a star (ring closures: the kernels the reference
 calls directly), the size fields' kernels, the worst pass's pattern search,
-the regularity anneal and its beam search, and the size caps' point-set
-cells (one level, and a face's levels at once). While it runs, a lock file
-in the temporary directory holds its pid, so a second run of cadquad waits
-for it instead of compiling again. It runs at a lower priority
+the regularity anneal, its beam search and polish, and the size caps'
+point-set cells (one level, and a face's levels at once). While it runs, a
+lock file in the temporary directory holds its pid, so a second run of
+cadquad waits for it instead of compiling again. It runs at a lower priority
 (``nice``), so the run that started it keeps the CPU it needs.
 """
 
@@ -63,6 +63,14 @@ def warm_up() -> None:
     from ._beam import count_beam
 
     count_beam(P, np.argsort(order)[quads], fixed, fixed, depth=2, width=3, kernels=get_kernels())
+    # ... and the polish of its candidates (``_kernels_nb.polish_*``): the grid with
+    # its middle node off centre (no corner near the floor), edges too long for h
+    from ._smooth import range_polish
+
+    G = P.copy()
+    G[8] = [0.45, 0.5]
+    size = lambda x: np.full(len(x), 0.3)  # noqa: E731
+    range_polish(G, np.argsort(order)[quads], fixed, size, kernels=get_kernels())
     # the size caps' point-set cells (``_features_nb.cells_nearest``), kernels loaded,
     # and a face's model caps, all levels at once (``_features_nb.capped_levels``)
     from ._features import ThinFeatureCap, _PointSet, point_caps

@@ -557,3 +557,34 @@ def test_count_beam_kernel_matches_reference(case, monkeypatch):
             np.testing.assert_array_equal(q, fq)
         found += len(ref)
     assert found >= 5  # the searches found meshes: the loop was exercised
+
+
+@pytest.mark.parametrize("case", ["strip_03", "l_bracket_coarse"])
+def test_range_polish_kernel_matches_reference(case, monkeypatch):
+    """The same points, to the bit, from every polish of the beam descent's candidates."""
+    from shapely.geometry import box
+
+    import cadquad
+    import cadquad._face as face
+    from cadquad._smooth import range_polish
+
+    calls = []
+    real = face.range_polish
+
+    def spy(P, Q, fixed, size, **kw):
+        calls.append((P.copy(), Q.copy(), fixed.copy(), size))
+        return real(P, Q, fixed, size, **kw)
+
+    monkeypatch.setattr(face, "range_polish", spy)
+    if case == "strip_03":
+        cadquad.mesh(box(0, 0, 1, 0.3), size=lambda p: 0.03 + 0.3 * p[:, 1], compiled=True)
+    else:
+        d = CATALOGUE[case]
+        cadquad.mesh(d.geometry, size=d.size, compiled=True)
+    monkeypatch.undo()
+    assert len(calls) >= 3, "too few polishes"
+    for P, Q, fixed, size in calls:
+        ref = range_polish(P, Q, fixed, size)
+        fast = range_polish(P, Q, fixed, size, kernels=get_kernels())
+        assert np.abs(ref - P).max() > 1e-3  # the polish moved nodes
+        np.testing.assert_array_equal(ref, fast)
