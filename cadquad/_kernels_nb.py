@@ -2894,11 +2894,22 @@ def _b_mix(x):
 
 @nb.njit(cache=True)
 def _b_key(q0, q1, q2, q3):
-    """The key of a quad by its sorted nodes."""
-    s = np.sort(np.array([q0, q1, q2, q3], dtype=np.int64))
+    """The key of a quad by its sorted nodes (a sorting network: no array)."""
+    if q0 > q1:
+        q0, q1 = q1, q0
+    if q2 > q3:
+        q2, q3 = q3, q2
+    if q0 > q2:
+        q0, q2 = q2, q0
+    if q1 > q3:
+        q1, q3 = q3, q1
+    if q1 > q2:
+        q1, q2 = q2, q1
     h = np.uint64(0x9E3779B97F4A7C15)
-    for t in range(4):
-        h = _b_mix(h ^ np.uint64(s[t]))
+    h = _b_mix(h ^ np.uint64(q0))
+    h = _b_mix(h ^ np.uint64(q1))
+    h = _b_mix(h ^ np.uint64(q2))
+    h = _b_mix(h ^ np.uint64(q3))
     return h & _B_MASK
 
 
@@ -2906,7 +2917,12 @@ def _b_key(q0, q1, q2, q3):
 def _b_swaps(Q, val, down, up, fx, n):
     """Reference: ``_beam._swaps``; rows ``(k, k2, s, b, c1, d1, a, e, f)`` and their Δcost."""
     nq = Q.shape[0]
-    em = Dict.empty(types.int64, types.int64)  # edge key -> edge id
+    bits = 4
+    while (1 << bits) < 8 * nq:
+        bits += 1
+    slot_key = np.full(1 << bits, -1, dtype=np.int64)  # edge key -> edge id, open addressing
+    slot_id = np.empty(1 << bits, dtype=np.int64)
+    mask = (1 << bits) - 1
     e_cnt = np.zeros(4 * nq, dtype=np.int64)
     e_k = np.zeros(4 * nq, dtype=np.int64)
     e_i = np.zeros(4 * nq, dtype=np.int64)
@@ -2917,11 +2933,14 @@ def _b_swaps(Q, val, down, up, fx, n):
         for i in range(4):
             a, b = Q[k, i], Q[k, (i + 1) % 4]
             key = a * n + b if a < b else b * n + a
-            if key in em:
-                eid = em[key]
+            at = np.int64((np.uint64(key) * np.uint64(0x9E3779B97F4A7C15)) >> np.uint64(64 - bits))
+            while slot_key[at] != -1 and slot_key[at] != key:
+                at = (at + 1) & mask
+            if slot_key[at] == key:
+                eid = slot_id[at]
             else:
                 eid = ne
-                em[key] = eid
+                slot_key[at], slot_id[at] = key, eid
                 ne += 1
             c = e_cnt[eid]
             if c == 0:
