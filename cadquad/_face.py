@@ -313,6 +313,8 @@ def _annealed(loops, nb, size, opt, compiled, out):
     n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
     if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
         return out  # regular enough: the runs are not worth their time
+    if not compiled and opt.compiled is None:
+        compiled = _annealing_kernels()
     judge = _Judge(loops, nb, size, opt, compiled, out, score0)
     best, best_score = out, score0
     seen = [Q0]
@@ -335,6 +337,21 @@ def _annealed(loops, nb, size, opt, compiled, out):
     if best is not out and len(Q0) <= BEAM_QUADS:
         best = _beam_descent(judge, best, best_score)
     return best
+
+
+def _annealing_kernels() -> bool:
+    """Whether the kernels are loaded for an anneal (``compiled=None``), even on a small face.
+
+    ``auto_kernels`` loads them once a process has meshed a few hundred
+    boundary nodes (numba costs about a second to load), but an annealed face
+    costs the reference seconds more than that (the 1 × 0.3 strip alone in a
+    fresh process: 4.3 s against 0.9 s with the kernels, the same mesh).
+    With a cold cache ``auto_kernels`` starts the compile in the background
+    and the reference goes on.
+    """
+    from ._kernels import _LOAD_AFTER, auto_kernels
+
+    return auto_kernels(_LOAD_AFTER + 1) is not None
 
 
 def _anneal_start(start, nb):

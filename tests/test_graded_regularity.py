@@ -273,3 +273,23 @@ def test_beam_descent_takes_the_strip_below_gmsh(monkeypatch):
     assert in_beam <= 6 < in_without and all_beam <= all_without
     q = cadquad.quality(with_beam)
     assert q.inverted == 0 and q.sj_min >= 0.6 and q.size_in_range >= 0.79
+
+
+def test_an_annealed_small_face_asks_for_the_kernels(monkeypatch):
+    """``compiled=None``: a small face that is annealed asks ``auto_kernels`` to load them.
+
+    Its 52 boundary nodes alone would not (``_LOAD_AFTER``), and the reference's
+    anneal, beam descent and polish cost it seconds more than loading numba.
+    """
+    import cadquad._kernels as kernels_mod
+
+    asked = []
+
+    def spy(work):
+        asked.append(work)
+        return None  # as while compiling: the reference goes on
+
+    monkeypatch.setattr(kernels_mod, "auto_kernels", spy)
+    cadquad.mesh(box(0, 0, 1, 0.4), size=lambda p: 0.04 + 0.2 * p[:, 1])
+    assert asked and asked[0] <= kernels_mod._LOAD_AFTER  # the face alone: not worth it
+    assert max(asked) > kernels_mod._LOAD_AFTER  # ... but its anneal is
