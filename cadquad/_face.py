@@ -313,6 +313,8 @@ def _annealed(loops, nb, size, opt, compiled, out):
     n_inner = int(np.count_nonzero(np.bincount(Q0.ravel(), minlength=len(P0))[nb:]))
     if score0[0] < max(ANNEAL_MIN_IRREGULAR, ANNEAL_MIN_SHARE * n_inner):
         return out  # regular enough: the runs are not worth their time
+    if not compiled and opt.compiled is None:
+        compiled = _annealing_kernels()
     judge = _Judge(loops, nb, size, opt, compiled, out, score0)
     best, best_score = out, score0
     seen = [Q0]
@@ -335,6 +337,21 @@ def _annealed(loops, nb, size, opt, compiled, out):
     if best is not out and len(Q0) <= BEAM_QUADS:
         best = _beam_descent(judge, best, best_score)
     return best
+
+
+def _annealing_kernels() -> bool:
+    """Whether the kernels are loaded for an anneal (``compiled=None``), even on a small face.
+
+    ``auto_kernels`` loads them once a process has meshed a few hundred
+    boundary nodes (numba costs about a second to load), but an annealed face
+    costs the reference seconds more than that (the 1 × 0.3 strip alone in a
+    fresh process: 4.3 s against 0.9 s with the kernels, the same mesh).
+    With a cold cache ``auto_kernels`` starts the compile in the background
+    and the reference goes on.
+    """
+    from ._kernels import _LOAD_AFTER, auto_kernels
+
+    return auto_kernels(_LOAD_AFTER + 1) is not None
 
 
 def _anneal_start(start, nb):
@@ -402,7 +419,8 @@ class _Judge:
                 h = size(P)
             if _regularity(P, Q, h, nb)[2] < floor[1] - _POLISH_REACH:
                 return None  # further from the floor than the polish ever takes it
-            P = range_polish(P, Q, np.arange(len(P)) < nb, size)
+            kernels = get_kernels() if self.compiled else None  # the same points, compiled
+            P = range_polish(P, Q, np.arange(len(P)) < nb, size, kernels=kernels)
             worst = float(corner_jacobians(P, Q).min())
         if size.constant is None:
             h = size(P)
@@ -441,10 +459,13 @@ def _beam_descent(judge, best, best_score):
     rounds end when one keeps nothing.
     """
     nb = judge.nb
+    kernels = get_kernels() if judge.compiled else None  # the same search, compiled
     for _ in range(BEAM_ROUNDS):
         start, start_score = best, best_score
         Ps, Qs, fixed, cheap = _anneal_start(start, nb)
-        found, _ = count_beam(Ps, Qs, fixed, cheap, depth=BEAM_DEPTH, width=BEAM_WIDTH)
+        found, _ = count_beam(
+            Ps, Qs, fixed, cheap, depth=BEAM_DEPTH, width=BEAM_WIDTH, kernels=kernels
+        )
         ranked = sorted(found, key=lambda f: (_valence_counts(Ps, f[2], nb), f[0]))
         for _, _, Q in ranked[:BEAM_CANDIDATES]:
             got = judge(start, start_score, Q, best_score, beam=True)

@@ -67,6 +67,10 @@ _PUBLIC = (
     "worst_corner",
     "color_rounds",
     "count_anneal",
+    "count_beam",
+    "polish_geometry",
+    "polish_squares",
+    "polish_gradient",
 )
 
 
