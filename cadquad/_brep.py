@@ -436,7 +436,7 @@ def mesh_brep(
                     validate_loops(face, [uv for *_, uv in loops[fid]])
             except CadquadError:
                 return None
-            keys = {f: _memo_key(f, loops[f], points, in_repair) for f in fids}
+            keys = {f: _known_key(memo, f, loops[f], points, in_repair, made_in) for f in fids}
             saved = {f: prepared[f] for f in fids}
             prepared.update(loops)  # what job() reads
             try:
@@ -492,6 +492,20 @@ def _memo_key(fid, loops, points, in_repair) -> tuple:
     ids = np.concatenate([i for i, *_ in loops])
     parts = [points[ids]] + [np.concatenate([loop[k] for loop in loops]) for k in (1, 2, 3)]
     return fid, *(np.ascontiguousarray(p).tobytes() for p in parts), in_repair
+
+
+def _known_key(memo, fid, loops, points, in_repair, made_in) -> tuple:
+    """The memo key of a face's mesh for ``loops``: the one of the options of the round,
+    or, if the loops are those its driver mesh was made with in an earlier round (its
+    tried edges put back), that mesh's key. Without the second, a part with a repair
+    round meshed every face it had tried once more at the end of mending, with the
+    round's options, for the quads it had (kicad_Hammond_1551USB1 at / 60: 23 faces,
+    1.7 s of CPU)."""
+    key = _memo_key(fid, loops, points, in_repair)
+    if key in memo or made_in.get(fid, in_repair) == in_repair:
+        return key
+    first = _memo_key(fid, loops, points, made_in[fid])
+    return first if first in memo else key
 
 
 def _memo(prepared, points, results, lifted, made_in) -> dict:

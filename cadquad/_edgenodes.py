@@ -47,9 +47,12 @@ _FIXED_COST = 1e3
 #: trouble spots kept per face and round (each is a cap every size query evaluates)
 _MOST_SPOTS = 64
 #: a face under its bound after meshing tries two more segments on its edges this near
-#: its worst corner (in sizes), at most this many of them (each try meshes the faces on it)
+#: its worst corner (in sizes), at most this many of them (each try meshes the faces on it;
+#: a face's fourth nearest edge lifted it on kicad_Hammond_1551USB1 face 200 and
+#: as_nist_ctc_01 face 134, its fifth or sixth never on the unseen parts profiled, where
+#: those tries cost Hammond 2.1 s of CPU at h = diagonal / 60 and 2.4 s at / 30)
 _MEND_NEAR = 2.0
-_MEND_MOST = 6
+_MEND_MOST = 4
 #: ... on a curved face of at most this many quads (the small faces its boundary holds:
 #: as_0049_control_arm's 8-quad B-splines, occt_bm2_lever's 60-quad cylinder; the tea
 #: cup's 59-99-quad B-splines tried their edges in vain, 3.3 s of CPU -> 5.9 s)

@@ -171,3 +171,48 @@ def test_mending_meshes_no_boundary_twice(monkeypatch):
     ref = _mesh(shape, 10.0)
     assert again  # without the memo, faces are meshed again with the same boundary
     assert np.array_equal(ref.points, m.points) and np.array_equal(ref.quads, m.quads)
+
+
+def test_mending_reuses_meshes_of_an_earlier_round(monkeypatch):
+    # a face whose tried edges were put back gets the mesh it had, even when that mesh
+    # was made in another round than the mending's (another memo key: on a part with a
+    # repair round every face tried in vain was meshed once more at the end); simulated
+    # by marking the driver's meshes as made in a repair round, a face's tries rejected
+    from cadquad import _brep
+    from cadquad._edgenodes import Discretization
+
+    shape = _hairpin_groove()
+    memo, job, mend = _brep._memo, _brep.mesh_face_job, Discretization.mend_counts
+    made, again, flip = {}, [], [False]
+
+    def seeded(prepared, points, results, lifted, made_in):
+        for f in made_in:
+            made_in[f] ^= flip[0]
+        made.update({f: np.concatenate([uv for *_, uv in prepared[f]]).tobytes() for f in results})
+        return memo(prepared, points, results, lifted, made_in)
+
+    def counted(j):
+        if made.get(j[0]) == np.concatenate(j[1]).tobytes():
+            again.append(j[0])
+        return job(j)
+
+    def first_rejected(self, worst, remesh, keep):
+        calls = []
+
+        def judged(fids):  # every try on the first face tried rejected
+            calls.append(fids)
+            got = remesh(fids)
+            return None if calls[0][0] in fids else got
+
+        return mend(self, worst, judged, keep)
+
+    monkeypatch.setattr(_brep, "_memo", seeded)
+    monkeypatch.setattr(_brep, "mesh_face_job", counted)
+    monkeypatch.setattr(Discretization, "mend_counts", first_rejected)
+    ref = _mesh(shape, 10.0)
+    assert made and not again, again
+    flip[0] = True
+    made.clear()
+    m = _mesh(shape, 10.0)
+    assert made and not again, again
+    assert np.array_equal(ref.points, m.points) and np.array_equal(ref.quads, m.quads)
