@@ -30,7 +30,7 @@ import sys
 import numpy as np
 
 from ._split import FLAT_ANGLE_GUARD as _GUARD
-from ._swap import ideal_valence
+from ._swap import ideal_valence, side_hexagon
 
 __all__ = ["count_beam"]
 
@@ -109,17 +109,11 @@ def _swaps(r: _Rules, Q, val, down, up):
         (k, i), (k2, _) = ks
         q = Q[k]
         a, b = q[i], q[(i + 1) % 4]
-        r2 = Q[k2]
-        j = r2.index(b)
-        r2 = r2[j:] + r2[:j]  # b, a, e, f
-        if r2[1] != a:
+        hexa = side_hexagon(q, i, Q[k2])
+        if hexa is None:
             continue
-        c1, d1, e, f = q[(i + 2) % 4], q[(i + 3) % 4], r2[2], r2[3]
-        if c1 == e or c1 == f or d1 == e or d1 == f:
-            continue  # the two quads share more than the edge
         if (not fx[a] and val[a] <= 3) or (not fx[b] and val[b] <= 3) or min(val[a], val[b]) <= 1:
             continue
-        hexa = [b, c1, d1, a, e, f]
         lose = down[a] + down[b]
         for s in (1, 2):
             c, d = hexa[s], hexa[s + 3]

@@ -51,7 +51,7 @@ import numpy as np
 from ._kernels import get_kernels
 from ._lookahead import _patch, _Topo
 from ._split import FLAT_ANGLE_GUARD as _GUARD
-from ._swap import ideal_valence
+from ._swap import ideal_valence, side_hexagon
 
 __all__ = ["glide_cleanup"]
 
@@ -90,13 +90,8 @@ def _swaps_around(t: _Topo, nodes, most: int = 0):
             if (k2, b, a) in done:
                 continue
             done.add((k, a, b))
-            r2 = quads[k2]
-            j = r2.index(b)
-            r2 = r2[j:] + r2[:j]  # b, a, e, f
-            if r2[1] != a:
-                continue
-            hexa = [b, q[(i + 2) % 4], q[(i + 3) % 4], a, r2[2], r2[3]]
-            if len(set(hexa)) < 6:
+            hexa = side_hexagon(q, i, quads[k2])
+            if hexa is None:
                 continue
             base = 4 - 2 * (D[a] + D[b])
             for s in (1, 2):

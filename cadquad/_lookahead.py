@@ -30,7 +30,7 @@ import numpy as np
 
 from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
-from ._swap import ideal_valence
+from ._swap import ideal_valence, side_hexagon
 
 __all__ = ["lookahead_cleanup", "boundary_trade", "steep_boundary", "count_anneal"]
 
@@ -129,14 +129,8 @@ class _Topo:
             if len(other) != 1:
                 continue
             k2 = other.pop()
-            r1 = q[i:] + q[:i]  # a, b, c, d
-            r2 = self.quads[k2]
-            j = r2.index(b)
-            r2 = r2[j:] + r2[:j]  # b, a, e, f
-            if r2[1] != a:
-                continue
-            hexa = [b, r1[2], r1[3], a, r2[2], r2[3]]
-            if len(set(hexa)) < 6:
+            hexa = side_hexagon(q, i, self.quads[k2])
+            if hexa is None:
                 continue
             for s in (1, 2):
                 u = hexa[s:] + hexa[:s]
@@ -634,19 +628,13 @@ def count_anneal(
         if len(ks) != 2:
             continue
         k2 = ks[0] if ks[1] == k else ks[1]
-        r2 = Q[k2]
-        j = r2.index(b)
-        r2 = r2[j:] + r2[:j]  # b, a, e, f
-        if r2[1] != a:
+        hexa = side_hexagon(q, i, Q[k2])
+        if hexa is None:
             continue
-        c1, d1, e, f = q[(i + 2) % 4], q[(i + 3) % 4], r2[2], r2[3]
-        if c1 == e or c1 == f or d1 == e or d1 == f:
-            continue  # the two quads share more than the edge
         if (not fx[a] and val[a] <= 3) or (not fx[b] and val[b] <= 3):
             continue
         if val[a] <= 1 or val[b] <= 1:
             continue
-        hexa = [b, c1, d1, a, e, f]
         c, d = hexa[s], hexa[s + 3]
         if (not fx[c] and val[c] >= 6) or (not fx[d] and val[d] >= 6):
             continue

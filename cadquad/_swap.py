@@ -18,7 +18,26 @@ import numpy as np
 from ._kernels import get_kernels
 from ._split import FLAT_ANGLE_GUARD as _GUARD
 
-__all__ = ["swap_edges", "ideal_valence"]
+__all__ = ["swap_edges", "ideal_valence", "side_hexagon"]
+
+
+def side_hexagon(q, i, r):
+    """The hexagon ``[b, c, d, a, e, f]`` of two quads across the side ``a -> b`` of ``q``.
+
+    ``q = (.., a, b, ..)`` with ``a = q[i]``; ``r`` is the quad on the other side of
+    the edge, which runs it ``b -> a`` in a consistently oriented mesh (``r`` turned
+    to ``b, a, e, f``). Removing the edge leaves this hexagon; an edge swap joins
+    one of its two other diagonals (``hexa[s]`` to ``hexa[s + 3]``, ``s`` 1 or 2).
+    None where ``r`` runs the edge the same way (a fold) or the two quads share
+    more than the edge (a swap would make a degenerate quad). Lists in, a list out.
+    """
+    a, b = q[i], q[(i + 1) % 4]
+    j = r.index(b)
+    r = r[j:] + r[:j]  # b, a, e, f
+    if r[1] != a:
+        return None
+    hexa = [b, q[(i + 2) % 4], q[(i + 3) % 4], a, r[2], r[3]]
+    return hexa if len(set(hexa)) == 6 else None
 
 
 def ideal_valence(P, quads, fixed):
