@@ -192,13 +192,8 @@ def on_surface(face, loops, points, fid, pts2d, quads, exc):
         quads = np.ascontiguousarray(quads[:, ::-1])
     centre = pts2d[quads].mean(axis=1)
     normals = face.surface_normals(smap.uv(centre))
-    b_pts = points[np.concatenate([ids for ids, *_ in loops])]
-    P = np.vstack([b_pts, inner])
-    Q = P[quads]
-    e1 = np.roll(Q, -1, axis=1) - Q
-    e2 = np.roll(Q, 1, axis=1) - Q
-    l1, l2 = np.linalg.norm(e1, axis=2), np.linalg.norm(e2, axis=2)
-    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+    P = np.vstack([points[np.concatenate([ids for ids, *_ in loops])], inner])
+    _, _, l1, l2, cr = _tangent_corners(P, quads, normals)
     tiny = 1e-12 * (1.0 + float(np.abs(P).max()))
     with np.errstate(divide="ignore", invalid="ignore"):
         sj = cr / (l1 * l2)
@@ -222,16 +217,23 @@ def on_surface(face, loops, points, fid, pts2d, quads, exc):
     return (fid, pts2d, quads, None), (inner, quads, normals)
 
 
+def _tangent_corners(P, quads, normals):
+    """Per quad corner of model points ``P``: its two edges, their lengths and their
+    cross product along the quad's surface normal, ``(e1, e2, l1, l2, cr)``."""
+    C = P[quads]
+    e1 = np.roll(C, -1, axis=1) - C
+    e2 = np.roll(C, 1, axis=1) - C
+    l1, l2 = np.linalg.norm(e1, axis=2), np.linalg.norm(e2, axis=2)
+    return e1, e2, l1, l2, np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+
+
 def _surface_corners(loops, points, inner, quads, normals):
     """A lifted face's model points, and per corner its scaled Jacobian and angle
     (radians) in the tangent plane at the quad's centre (as :func:`on_surface`)."""
     P = np.vstack([points[np.concatenate([ids for ids, *_ in loops])], inner])
-    C = P[quads]
-    e1 = np.roll(C, -1, axis=1) - C
-    e2 = np.roll(C, 1, axis=1) - C
-    cr = np.einsum("mkj,mj->mk", np.cross(e1, e2), normals)
+    e1, e2, l1, l2, cr = _tangent_corners(P, quads, normals)
     with np.errstate(divide="ignore", invalid="ignore"):
-        sj = cr / (np.linalg.norm(e1, axis=2) * np.linalg.norm(e2, axis=2))
+        sj = cr / (l1 * l2)
     ang = np.arctan2(cr, np.einsum("mkj,mkj->mk", e1, e2)) % (2 * np.pi)
     return P, np.where(np.isfinite(sj), sj, -1.0), ang
 

@@ -405,6 +405,8 @@ class _Judge:
         worst = float(corner_jacobians(P, Q).min())
         if opt.worst_pass and worst < self.bound:
             P, Q, h = improve_worst(P, Q, h, nb, self.bound, compiled=self.compiled)
+            if size.constant is None:
+                h = size(P)
             worst = float(corner_jacobians(P, Q).min())
         floor = (self.need, self.score0[2] - _RANGE_SLACK)
         if start is not self.out and not beam:  # a later round loses nothing against its start
@@ -415,16 +417,14 @@ class _Judge:
         elif start is not self.out:  # a beam step: its worst element as good within BEAM_SLACK
             floor = (max(floor[0], start[0] - BEAM_SLACK), floor[1])
         if self.polish:
-            if size.constant is None:
-                h = size(P)
             if _regularity(P, Q, h, nb)[2] < floor[1] - _POLISH_REACH:
                 return None  # further from the floor than the polish ever takes it
             kernels = get_kernels() if self.compiled else None  # the same points, compiled
             P = range_polish(P, Q, np.arange(len(P)) < nb, size, kernels=kernels)
+            if size.constant is None:
+                h = size(P)
             worst = float(corner_jacobians(P, Q).min())
-        if size.constant is None:
-            h = size(P)
-        score = _regularity(P, Q, h, nb)
+        score = _regularity(P, Q, h, nb)  # h: the size at P (_smoothed's, or evaluated above)
         if worst < floor[0] or score[2] < floor[1]:
             return None
         if score[0] >= self.score0[0] or score[1] > self.score0[1]:
@@ -749,10 +749,10 @@ def _smoothed(P, quads, h, fixed, size, opt, compiled, horn=False):
         size_weight=opt.size_weight,
         compiled=compiled,
     )
-    first = (P, quads, h, fixed)
+    split = (P, quads, h, fixed)  # what the horn mode falls back towards
     if opt.smooth:
         P = smooth(P, quads, fixed, h)
-        first += (P,)
+    smoothed = P
     # what smoothing could not make valid is pillowed and smoothed again; a round
     # that left more than _HOPELESS invalid quads, and no fewer than it found,
     # ends it: pillowing then only spreads the tangle, four times the nodes a
@@ -771,9 +771,10 @@ def _smoothed(P, quads, h, fixed, size, opt, compiled, horn=False):
         P, quads, h, fixed = pillow(P, quads, h, fixed, bad)
         P = smooth(P, quads, fixed, h)
     if horn and opt.smooth and (corner_jacobians(P, quads) <= opt.min_jacobian).any():
-        back = blended_valid(first[0], first[4], first[1], first[3], opt.min_jacobian)
+        P0, quads0, h0, fixed0 = split
+        back = blended_valid(P0, smoothed, quads0, fixed0, opt.min_jacobian)
         if back is not None:
-            P, quads, h = back, first[1], first[2]
+            P, quads, h = back, quads0, h0
     if size.constant is None:
         h = size(P)
     sj = corner_jacobians(P, quads)
