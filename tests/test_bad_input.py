@@ -26,8 +26,10 @@ from cadquad import GeometryError, SizeError, TooManyElementsError
 SQUARE = [(0, 0), (3, 0), (3, 3), (0, 3)]
 UNIT = box(0, 0, 1, 1)
 
-#: the most a rejection may take, seconds
-FAST = 1.0
+#: the most a rejection may take, seconds: a guard against a hang or a quadratic scan, not a
+#: speed target (those live in benchmarks/). The rejections take 0.2 s or less here; on a
+#: loaded CI machine the 100,000-vertex ring once took 1.13 s against a bound of 1 s
+FAST = 5.0
 
 
 def _quiet_polygon(shell):
